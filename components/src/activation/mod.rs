@@ -1,0 +1,3 @@
+//! Activation policies π(o|s) (Sect. 2.2.2, Eq. 15).
+
+pub mod tabular;

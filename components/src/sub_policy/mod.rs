@@ -1,0 +1,3 @@
+//! Sub-policies π(a|s,o) (Sect. 2.2.2, Eq. 16).
+
+pub mod categorical;

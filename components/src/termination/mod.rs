@@ -1,0 +1,3 @@
+//! Termination policies π(b|s,ō) (Sect. 2.2.2, Eq. 14).
+
+pub mod tabular;

@@ -1,0 +1,180 @@
+//! `tabular` termination: a Bernoulli termination probability for each of the n states.
+//!
+//! Fit (Eq. 14, closed form): with the weights rescaled to their mass, n1_s = Σ_{t: s_t = s} w_t y_t,
+//! n0_s = Σ w_t (1 − y_t) and β_s = (n1_s + c) / (n1_s + n0_s + 2c), c = `pseudo_count` (default
+//! 0.01 samples). A state with no weight keeps its probability. `init_prob` (default 0.5) is the
+//! initial value of every state (the termination prior of Fig. 7a). Parameters: the n
+//! probabilities.
+
+use nalgebra::{DMatrix, DVector};
+use optinf_framework::component::{
+    ComponentContext, FitReport, Parametric, SampleWeights, Termination,
+};
+use optinf_framework::error::{Error, Result, SpecError};
+use optinf_framework::registry::Params;
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use crate::util::{check_pseudo_count, discrete_input, state_indices};
+
+const PLACE: &str = "tabular termination";
+
+/// A per-state Bernoulli termination policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TabularTermination {
+    probs: Vec<f64>,
+    pseudo_count: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Settings {
+    #[serde(default = "default_init_prob")]
+    init_prob: f64,
+    #[serde(default = "default_pseudo_count")]
+    pseudo_count: f64,
+    #[serde(default)]
+    probs: Option<Vec<f64>>,
+}
+
+fn default_init_prob() -> f64 {
+    0.5
+}
+
+fn default_pseudo_count() -> f64 {
+    0.01
+}
+
+impl TabularTermination {
+    /// Probability `p` in each of `states` states.
+    pub fn constant(states: usize, p: f64, pseudo_count: f64) -> Self {
+        TabularTermination {
+            probs: vec![p; states],
+            pseudo_count,
+        }
+    }
+
+    /// The termination probability of each state.
+    pub fn probs(&self) -> &[f64] {
+        &self.probs
+    }
+
+    /// The registry factory.
+    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Termination>> {
+        let s: Settings = params.parse()?;
+        let n = discrete_input(ctx, "tabular termination")?;
+        check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
+        let bad = |message: String| -> Error {
+            SpecError::InvalidParams {
+                place: ctx.place.clone(),
+                kind: params.kind().to_string(),
+                message,
+            }
+            .into()
+        };
+        if !(0.0..=1.0).contains(&s.init_prob) {
+            return Err(bad(format!(
+                "`init_prob` {} must be a probability in [0, 1]",
+                s.init_prob
+            )));
+        }
+        let mut t = TabularTermination::constant(n, s.init_prob, s.pseudo_count);
+        if let Some(p) = s.probs {
+            if p.len() != n {
+                return Err(bad(format!(
+                    "`probs` has {} entries, expected {n}",
+                    p.len()
+                )));
+            }
+            if p.iter().any(|v| !(0.0..=1.0).contains(v)) {
+                return Err(bad("`probs` entries must be probabilities in [0, 1]".into()));
+            }
+            t.probs = p;
+        }
+        Ok(Box::new(t))
+    }
+}
+
+impl Parametric for TabularTermination {
+    fn kind(&self) -> &str {
+        "tabular"
+    }
+
+    fn to_spec(&self) -> Value {
+        json!({"pseudo_count": self.pseudo_count, "probs": self.probs})
+    }
+
+    fn parameters(&self) -> Vec<f64> {
+        self.probs.clone()
+    }
+
+    fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
+        if parameters.len() != self.probs.len()
+            || parameters.iter().any(|p| !(0.0..=1.0).contains(p))
+        {
+            return Err(Error::input(
+                PLACE,
+                format!("expected {} probabilities in [0, 1]", self.probs.len()),
+            ));
+        }
+        self.probs.copy_from_slice(parameters);
+        Ok(())
+    }
+}
+
+impl Termination for TabularTermination {
+    fn input_dim(&self) -> usize {
+        1
+    }
+
+    fn prob_terminate(&self, phi: &DMatrix<f64>) -> Result<DVector<f64>> {
+        let idx = state_indices(PLACE, phi, self.probs.len())?;
+        Ok(DVector::from_iterator(
+            idx.len(),
+            idx.iter().map(|s| self.probs[*s]),
+        ))
+    }
+
+    fn fit(
+        &mut self,
+        phi: &DMatrix<f64>,
+        targets: &[f64],
+        weights: SampleWeights<'_>,
+    ) -> Result<FitReport> {
+        let idx = state_indices(PLACE, phi, self.probs.len())?;
+        weights.check(PLACE, idx.len())?;
+        if targets.len() != idx.len() {
+            return Err(Error::input(
+                PLACE,
+                format!("{} targets for {} rows", targets.len(), idx.len()),
+            ));
+        }
+        if let Some(t) = targets.iter().position(|y| !(0.0..=1.0).contains(y)) {
+            return Err(Error::input(
+                PLACE,
+                format!("target {t} is {}, expected a probability", targets[t]),
+            ));
+        }
+        let w = weights.normalized();
+        let n = self.probs.len();
+        let (mut n1, mut n0) = (vec![0.0; n], vec![0.0; n]);
+        for (t, &s) in idx.iter().enumerate() {
+            n1[s] += w[t] * targets[t];
+            n0[s] += w[t] * (1.0 - targets[t]);
+        }
+        let c = self.pseudo_count;
+        let mut all_kept = true;
+        for s in 0..n {
+            let total = n1[s] + n0[s];
+            if total > 0.0 {
+                all_kept = false;
+                self.probs[s] = (n1[s] + c) / (total + 2.0 * c);
+            }
+        }
+        Ok(if all_kept {
+            FitReport::kept()
+        } else {
+            FitReport::closed_form()
+        })
+    }
+}

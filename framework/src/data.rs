@@ -1,0 +1,805 @@
+//! Trajectories and data sets, and the demonstrations file format.
+//!
+//! # The demonstrations file (`optinf-demonstrations`, version 1)
+//!
+//! ```json
+//! {
+//!   "format": "optinf-demonstrations",
+//!   "version": 1,
+//!   "observation_space": {"type": "box", "low": [-1, -1, -16], "high": [1, 1, 16]},
+//!   "action_space": {"type": "box", "low": [null], "high": [null]},
+//!   "trajectories": [
+//!     {"states": [[0.0, -1.0, 0.0], [0.01, -0.99, 0.3]],
+//!      "actions": [[300.0], [295.1]],
+//!      "rewards": [-3.14, -3.13]}
+//!   ]
+//! }
+//! ```
+//!
+//! * `states`: one row per step, each of the observation space's width. A `Discrete(n)` state is
+//!   one whole number in `0..n` (written `[3]` or `3`).
+//! * `actions`: one per state. A `Discrete(n)` action is a whole number in `0..n`; a `Box(d)`
+//!   action a row of `d` numbers (a bare number when `d = 1`). Box bounds are not enforced:
+//!   environments clip, and demonstrations may record the commanded value before the clip.
+//! * Optional per trajectory: `rewards` (one per step, the reward after the action), `final_state`
+//!   (the observation after the last action), `terminated` (the episode ended in a terminal
+//!   state), and, for data sampled from an option model, the latent `options` and `terminations`.
+//!
+//! Every value must be finite; every trajectory needs at least one step. A file that breaks a rule
+//! is refused with a [`DataError`] naming the trajectory and the step.
+
+use std::path::Path;
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::error::{DataError, Error, Result};
+use crate::io::{Overwrite, read_text, write_atomic};
+use crate::space::Space;
+
+/// One action.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// An element of `Discrete(n)`.
+    Discrete(usize),
+    /// An element of `Box(d)`.
+    Continuous(Vec<f64>),
+}
+
+impl Action {
+    /// The action as a row of numbers (a discrete action as one number).
+    pub fn to_row(&self) -> Vec<f64> {
+        match self {
+            Action::Discrete(a) => vec![*a as f64],
+            Action::Continuous(v) => v.clone(),
+        }
+    }
+}
+
+/// The actions of a trajectory or of a batch of steps.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Actions {
+    /// Discrete actions, one per step.
+    Discrete(Vec<usize>),
+    /// Continuous actions, a `T × d_a` matrix (one row per step).
+    Continuous(DMatrix<f64>),
+}
+
+impl Actions {
+    /// Number of steps.
+    pub fn len(&self) -> usize {
+        match self {
+            Actions::Discrete(v) => v.len(),
+            Actions::Continuous(m) => m.nrows(),
+        }
+    }
+
+    /// True when there is no step.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// `discrete` or `continuous`.
+    pub fn kind_name(&self) -> &'static str {
+        match self {
+            Actions::Discrete(_) => "discrete",
+            Actions::Continuous(_) => "continuous",
+        }
+    }
+
+    /// The action of step `t`, if it exists.
+    pub fn get(&self, t: usize) -> Option<Action> {
+        match self {
+            Actions::Discrete(v) => v.get(t).map(|a| Action::Discrete(*a)),
+            Actions::Continuous(m) => {
+                (t < m.nrows()).then(|| Action::Continuous(m.row(t).iter().copied().collect()))
+            }
+        }
+    }
+
+    /// Steps `start..start + len`.
+    pub fn slice(&self, start: usize, len: usize) -> Actions {
+        match self {
+            Actions::Discrete(v) => Actions::Discrete(v[start..start + len].to_vec()),
+            Actions::Continuous(m) => Actions::Continuous(m.rows(start, len).into_owned()),
+        }
+    }
+
+    /// The actions of several batches one after the other. All parts must be of one kind and width
+    /// (the data set guarantees it).
+    pub fn concat<'a>(parts: impl IntoIterator<Item = &'a Actions>) -> Result<Actions> {
+        let parts: Vec<&Actions> = parts.into_iter().collect();
+        match parts.first() {
+            None => Ok(Actions::Discrete(Vec::new())),
+            Some(Actions::Discrete(_)) => {
+                let mut out = Vec::new();
+                for p in &parts {
+                    match p {
+                        Actions::Discrete(v) => out.extend_from_slice(v),
+                        Actions::Continuous(_) => {
+                            return Err(Error::input(
+                                "Actions::concat",
+                                "mixed discrete and continuous actions",
+                            ));
+                        }
+                    }
+                }
+                Ok(Actions::Discrete(out))
+            }
+            Some(Actions::Continuous(first)) => {
+                let d = first.ncols();
+                let total: usize = parts.iter().map(|p| p.len()).sum();
+                let mut out = DMatrix::zeros(total, d);
+                let mut row = 0;
+                for p in &parts {
+                    match p {
+                        Actions::Continuous(m) if m.ncols() == d => {
+                            out.rows_mut(row, m.nrows()).copy_from(m);
+                            row += m.nrows();
+                        }
+                        _ => {
+                            return Err(Error::input(
+                                "Actions::concat",
+                                "actions of different kinds or widths",
+                            ));
+                        }
+                    }
+                }
+                Ok(Actions::Continuous(out))
+            }
+        }
+    }
+
+    /// Builds continuous actions from rows.
+    pub fn from_rows(rows: &[Vec<f64>], d: usize) -> Actions {
+        let mut m = DMatrix::zeros(rows.len(), d);
+        for (t, r) in rows.iter().enumerate() {
+            for (j, v) in r.iter().enumerate().take(d) {
+                m[(t, j)] = *v;
+            }
+        }
+        Actions::Continuous(m)
+    }
+}
+
+/// The latent path of a trajectory sampled from an option model (known only for synthetic data).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Latent {
+    /// The active option o_t of every step.
+    pub options: Vec<usize>,
+    /// The termination event b_t of every step (`b_1 = true` by convention).
+    pub terminations: Vec<bool>,
+}
+
+/// One trajectory: states s_1..s_T, actions a_1..a_T, optional rewards r_1..r_T.
+///
+/// Built by [`Trajectory::new`], which checks lengths and finiteness; the data set checks the rows
+/// against its spaces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    states: DMatrix<f64>,
+    actions: Actions,
+    rewards: Option<Vec<f64>>,
+    final_state: Option<Vec<f64>>,
+    terminated: bool,
+    latent: Option<Latent>,
+}
+
+impl Trajectory {
+    /// A trajectory from a `T × d` state matrix and `T` actions.
+    pub fn new(states: DMatrix<f64>, actions: Actions) -> Result<Self, DataError> {
+        let t = Trajectory {
+            states,
+            actions,
+            rewards: None,
+            final_state: None,
+            terminated: false,
+            latent: None,
+        };
+        t.check_lengths(0)?;
+        Ok(t)
+    }
+
+    /// A trajectory from rows of states.
+    pub fn from_rows(states: &[Vec<f64>], actions: Actions) -> Result<Self, DataError> {
+        let d = states.first().map_or(0, Vec::len);
+        for (step, r) in states.iter().enumerate() {
+            if r.len() != d {
+                return Err(DataError::Ragged {
+                    trajectory: 0,
+                    step,
+                    field: "states",
+                    expected: d,
+                    found: r.len(),
+                    space_name: "observation",
+                });
+            }
+        }
+        let m = DMatrix::from_fn(states.len(), d, |t, j| states[t][j]);
+        Trajectory::new(m, actions)
+    }
+
+    /// Adds the rewards, one per step.
+    pub fn with_rewards(mut self, rewards: Vec<f64>) -> Result<Self, DataError> {
+        self.rewards = Some(rewards);
+        self.check_lengths(0)?;
+        Ok(self)
+    }
+
+    /// Adds the observation after the last action and whether the episode ended in a terminal state.
+    pub fn with_final_state(mut self, final_state: Vec<f64>, terminated: bool) -> Self {
+        self.final_state = Some(final_state);
+        self.terminated = terminated;
+        self
+    }
+
+    /// Adds the latent option path.
+    pub fn with_latent(mut self, latent: Latent) -> Result<Self, DataError> {
+        self.latent = Some(latent);
+        self.check_lengths(0)?;
+        Ok(self)
+    }
+
+    fn check_lengths(&self, trajectory: usize) -> Result<(), DataError> {
+        let t = self.states.nrows();
+        if t == 0 {
+            return Err(DataError::EmptyTrajectory { trajectory });
+        }
+        let mismatch = |field, found| DataError::LengthMismatch {
+            trajectory,
+            field,
+            expected: t,
+            found,
+        };
+        if self.actions.len() != t {
+            return Err(mismatch("actions", self.actions.len()));
+        }
+        if let Some(r) = &self.rewards {
+            if r.len() != t {
+                return Err(mismatch("rewards", r.len()));
+            }
+        }
+        if let Some(l) = &self.latent {
+            if l.options.len() != t {
+                return Err(mismatch("options", l.options.len()));
+            }
+            if l.terminations.len() != t {
+                return Err(mismatch("terminations", l.terminations.len()));
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of steps T.
+    pub fn len(&self) -> usize {
+        self.states.nrows()
+    }
+
+    /// Always false: a trajectory has at least one step.
+    pub fn is_empty(&self) -> bool {
+        self.states.nrows() == 0
+    }
+
+    /// The `T × d` state matrix.
+    pub fn states(&self) -> &DMatrix<f64> {
+        &self.states
+    }
+
+    /// The actions.
+    pub fn actions(&self) -> &Actions {
+        &self.actions
+    }
+
+    /// The rewards, if recorded.
+    pub fn rewards(&self) -> Option<&[f64]> {
+        self.rewards.as_deref()
+    }
+
+    /// The observation after the last action, if recorded.
+    pub fn final_state(&self) -> Option<&[f64]> {
+        self.final_state.as_deref()
+    }
+
+    /// Whether the episode ended in a terminal state after the last action.
+    pub fn terminated(&self) -> bool {
+        self.terminated
+    }
+
+    /// The latent option path, if known.
+    pub fn latent(&self) -> Option<&Latent> {
+        self.latent.as_ref()
+    }
+
+    /// The undiscounted return Σ r_t (0 without rewards).
+    pub fn total_reward(&self) -> f64 {
+        self.rewards.as_ref().map_or(0.0, |r| r.iter().sum())
+    }
+
+    /// Checks every row against the spaces; errors name trajectory `index`.
+    fn validate(&self, index: usize, obs: &Space, act: &Space) -> Result<(), DataError> {
+        self.check_lengths(index).map_err(|e| match e {
+            DataError::EmptyTrajectory { .. } => DataError::EmptyTrajectory { trajectory: index },
+            DataError::LengthMismatch {
+                field,
+                expected,
+                found,
+                ..
+            } => DataError::LengthMismatch {
+                trajectory: index,
+                field,
+                expected,
+                found,
+            },
+            other => other,
+        })?;
+        let mut row = vec![0.0; self.states.ncols()];
+        for t in 0..self.len() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = self.states[(t, j)];
+            }
+            obs.check_row(&row)
+                .map_err(|e| e.at(index, t, "states", "observation"))?;
+        }
+        match (&self.actions, act) {
+            (Actions::Discrete(v), Space::Discrete { n }) => {
+                for (t, &a) in v.iter().enumerate() {
+                    if a >= *n {
+                        return Err(DataError::OutOfSpace {
+                            trajectory: index,
+                            step: t,
+                            field: "actions",
+                            value: a as f64,
+                            n: *n,
+                        });
+                    }
+                }
+            }
+            (Actions::Continuous(m), Space::Box { .. }) => {
+                let mut row = vec![0.0; m.ncols()];
+                for t in 0..m.nrows() {
+                    for (j, v) in row.iter_mut().enumerate() {
+                        *v = m[(t, j)];
+                    }
+                    act.check_row(&row)
+                        .map_err(|e| e.at(index, t, "actions", "action"))?;
+                }
+            }
+            (a, s) => {
+                return Err(DataError::ActionKind {
+                    trajectory: index,
+                    step: 0,
+                    expected: if s.is_discrete() {
+                        "discrete"
+                    } else {
+                        "continuous"
+                    },
+                    found: format!("{} actions", a.kind_name()),
+                });
+            }
+        }
+        if let Some(r) = &self.rewards {
+            for (t, &v) in r.iter().enumerate() {
+                if !v.is_finite() {
+                    return Err(DataError::NonFinite {
+                        trajectory: index,
+                        step: t,
+                        field: "rewards",
+                        column: 0,
+                        value: v,
+                    });
+                }
+            }
+        }
+        if let Some(f) = &self.final_state {
+            obs.check_row(f)
+                .map_err(|e| e.at(index, self.len(), "final_state", "observation"))?;
+        }
+        Ok(())
+    }
+}
+
+/// A validated set of trajectories with their spaces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    observation_space: Space,
+    action_space: Space,
+    trajectories: Vec<Trajectory>,
+}
+
+/// Name of the demonstrations file format.
+pub const DEMONSTRATIONS_FORMAT: &str = "optinf-demonstrations";
+/// Version of the demonstrations file format written by this library.
+pub const DEMONSTRATIONS_VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDataset {
+    format: String,
+    version: u32,
+    observation_space: Space,
+    action_space: Space,
+    trajectories: Vec<RawTrajectory>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTrajectory {
+    states: Vec<Value>,
+    actions: Vec<Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rewards: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    final_state: Option<Value>,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    terminated: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    options: Option<Vec<usize>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    terminations: Option<Vec<bool>>,
+}
+
+/// A JSON value as a row of numbers: `[1, 2]`, or a bare number as a row of one.
+fn value_row(v: &Value) -> Option<Vec<f64>> {
+    match v {
+        Value::Number(n) => n.as_f64().map(|x| vec![x]),
+        Value::Array(a) => a.iter().map(Value::as_f64).collect(),
+        _ => None,
+    }
+}
+
+fn describe_value(v: &Value) -> String {
+    let s = v.to_string();
+    if s.len() > 40 {
+        format!("{}…", &s[..40])
+    } else {
+        s
+    }
+}
+
+impl Dataset {
+    /// A data set after checking every trajectory against the spaces.
+    pub fn new(
+        observation_space: Space,
+        action_space: Space,
+        trajectories: Vec<Trajectory>,
+    ) -> Result<Self, DataError> {
+        observation_space.validate("observation")?;
+        action_space.validate("action")?;
+        if trajectories.is_empty() {
+            return Err(DataError::NoTrajectories);
+        }
+        for (i, t) in trajectories.iter().enumerate() {
+            t.validate(i, &observation_space, &action_space)?;
+        }
+        Ok(Dataset {
+            observation_space,
+            action_space,
+            trajectories,
+        })
+    }
+
+    /// The observation space.
+    pub fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+
+    /// The action space.
+    pub fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    /// The trajectories.
+    pub fn trajectories(&self) -> &[Trajectory] {
+        &self.trajectories
+    }
+
+    /// Consumes the data set, giving its trajectories.
+    pub fn into_trajectories(self) -> Vec<Trajectory> {
+        self.trajectories
+    }
+
+    /// Number of trajectories.
+    pub fn len(&self) -> usize {
+        self.trajectories.len()
+    }
+
+    /// Always false: a data set has at least one trajectory.
+    pub fn is_empty(&self) -> bool {
+        self.trajectories.is_empty()
+    }
+
+    /// Total number of steps over all trajectories.
+    pub fn total_steps(&self) -> usize {
+        self.trajectories.iter().map(Trajectory::len).sum()
+    }
+
+    /// Reads a demonstrations file.
+    pub fn read(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = read_text(path)?;
+        Dataset::from_json_str(&text, &path.display().to_string())
+    }
+
+    /// Parses the demonstrations format; `place` names the source in errors.
+    pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
+        let raw: RawDataset = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+        if raw.format != DEMONSTRATIONS_FORMAT {
+            return Err(Error::Json {
+                place: place.into(),
+                line: 0,
+                column: 0,
+                message: format!(
+                    "\"format\" is \"{}\", expected \"{DEMONSTRATIONS_FORMAT}\"",
+                    raw.format
+                ),
+            });
+        }
+        if raw.version != DEMONSTRATIONS_VERSION {
+            return Err(Error::Json {
+                place: place.into(),
+                line: 0,
+                column: 0,
+                message: format!(
+                    "demonstrations version {} is not supported by this build (it reads version {DEMONSTRATIONS_VERSION})",
+                    raw.version
+                ),
+            });
+        }
+        let obs = raw.observation_space;
+        let act = raw.action_space;
+        let d = obs.dim();
+        let mut trajectories = Vec::with_capacity(raw.trajectories.len());
+        for (i, rt) in raw.trajectories.into_iter().enumerate() {
+            let t_len = rt.states.len();
+            if t_len == 0 {
+                return Err(DataError::EmptyTrajectory { trajectory: i }.into());
+            }
+            let mut states = DMatrix::zeros(t_len, d);
+            for (t, v) in rt.states.iter().enumerate() {
+                let row = value_row(v).ok_or_else(|| DataError::ActionKind {
+                    trajectory: i,
+                    step: t,
+                    expected: "numeric state row",
+                    found: describe_value(v),
+                })?;
+                obs.check_row(&row)
+                    .map_err(|e| e.at(i, t, "states", "observation"))?;
+                for (j, x) in row.iter().enumerate() {
+                    states[(t, j)] = *x;
+                }
+            }
+            if rt.actions.len() != t_len {
+                return Err(DataError::LengthMismatch {
+                    trajectory: i,
+                    field: "actions",
+                    expected: t_len,
+                    found: rt.actions.len(),
+                }
+                .into());
+            }
+            let actions = match &act {
+                Space::Discrete { .. } => {
+                    let mut v = Vec::with_capacity(t_len);
+                    for (t, a) in rt.actions.iter().enumerate() {
+                        let row = value_row(a).filter(|r| r.len() == 1).ok_or_else(|| {
+                            DataError::ActionKind {
+                                trajectory: i,
+                                step: t,
+                                expected: "discrete (a whole number)",
+                                found: describe_value(a),
+                            }
+                        })?;
+                        act.check_row(&row)
+                            .map_err(|e| e.at(i, t, "actions", "action"))?;
+                        v.push(row[0] as usize);
+                    }
+                    Actions::Discrete(v)
+                }
+                Space::Box { .. } => {
+                    let da = act.dim();
+                    let mut m = DMatrix::zeros(t_len, da);
+                    for (t, a) in rt.actions.iter().enumerate() {
+                        let row = value_row(a).ok_or_else(|| DataError::ActionKind {
+                            trajectory: i,
+                            step: t,
+                            expected: "continuous (a row of numbers)",
+                            found: describe_value(a),
+                        })?;
+                        act.check_row(&row)
+                            .map_err(|e| e.at(i, t, "actions", "action"))?;
+                        for (j, x) in row.iter().enumerate() {
+                            m[(t, j)] = *x;
+                        }
+                    }
+                    Actions::Continuous(m)
+                }
+            };
+            let mut traj = Trajectory {
+                states,
+                actions,
+                rewards: rt.rewards,
+                final_state: None,
+                terminated: rt.terminated,
+                latent: None,
+            };
+            if let Some(f) = rt.final_state {
+                let row = value_row(&f).ok_or_else(|| DataError::ActionKind {
+                    trajectory: i,
+                    step: t_len,
+                    expected: "numeric final_state row",
+                    found: describe_value(&f),
+                })?;
+                traj.final_state = Some(row);
+            }
+            match (rt.options, rt.terminations) {
+                (Some(options), Some(terminations)) => {
+                    traj.latent = Some(Latent {
+                        options,
+                        terminations,
+                    })
+                }
+                (None, None) => {}
+                _ => {
+                    return Err(Error::Json {
+                        place: format!("{place}: trajectory {i}"),
+                        line: 0,
+                        column: 0,
+                        message:
+                            "\"options\" and \"terminations\" come together; give both or neither"
+                                .into(),
+                    });
+                }
+            }
+            traj.validate(i, &obs, &act)?;
+            trajectories.push(traj);
+        }
+        Ok(Dataset::new(obs, act, trajectories)?)
+    }
+
+    /// The demonstrations format as a JSON string.
+    pub fn to_json_string(&self) -> String {
+        let trajectories = self
+            .trajectories
+            .iter()
+            .map(|t| {
+                let states = (0..t.len())
+                    .map(|i| Value::from(t.states.row(i).iter().copied().collect::<Vec<f64>>()))
+                    .collect();
+                let actions = match &t.actions {
+                    Actions::Discrete(v) => v.iter().map(|a| Value::from(*a)).collect(),
+                    Actions::Continuous(m) => (0..m.nrows())
+                        .map(|i| Value::from(m.row(i).iter().copied().collect::<Vec<f64>>()))
+                        .collect(),
+                };
+                RawTrajectory {
+                    states,
+                    actions,
+                    rewards: t.rewards.clone(),
+                    final_state: t.final_state.clone().map(Value::from),
+                    terminated: t.terminated,
+                    options: t.latent.as_ref().map(|l| l.options.clone()),
+                    terminations: t.latent.as_ref().map(|l| l.terminations.clone()),
+                }
+            })
+            .collect();
+        let raw = RawDataset {
+            format: DEMONSTRATIONS_FORMAT.into(),
+            version: DEMONSTRATIONS_VERSION,
+            observation_space: self.observation_space.clone(),
+            action_space: self.action_space.clone(),
+            trajectories,
+        };
+        // Serialising plain numbers and strings cannot fail.
+        serde_json::to_string(&raw).unwrap_or_default()
+    }
+
+    /// Writes the demonstrations file atomically; refuses to replace an existing file unless
+    /// `overwrite` is [`Overwrite::Replace`].
+    pub fn write(&self, path: impl AsRef<Path>, overwrite: Overwrite) -> Result<()> {
+        write_atomic(path.as_ref(), self.to_json_string().as_bytes(), overwrite)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Dataset {
+        let t = Trajectory::from_rows(&[vec![0.0], vec![1.0]], Actions::Discrete(vec![1, 0]))
+            .unwrap()
+            .with_rewards(vec![-1.0, 2.0])
+            .unwrap();
+        Dataset::new(Space::discrete(2), Space::discrete(3), vec![t]).unwrap()
+    }
+
+    #[test]
+    fn file_round_trip() {
+        let d = small();
+        let back = Dataset::from_json_str(&d.to_json_string(), "test").unwrap();
+        assert_eq!(back, d);
+    }
+
+    fn parse_err(text: &str) -> String {
+        Dataset::from_json_str(text, "demo.json")
+            .unwrap_err()
+            .to_string()
+    }
+
+    const HEAD: &str = r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"box","low":[null,null],"high":[null,null]},"action_space":{"type":"discrete","n":2},"trajectories":"#;
+
+    #[test]
+    fn bad_files_name_trajectory_and_step() {
+        let e = parse_err(&format!("{HEAD}[]}}"));
+        assert!(e.contains("no trajectories"), "{e}");
+        let e = parse_err(&format!(r#"{HEAD}[{{"states":[],"actions":[]}}]}}"#));
+        assert!(e.contains("trajectory 0 has no steps"), "{e}");
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0],[1]],"actions":[0,1]}}]}}"#
+        ));
+        assert!(
+            e.contains("trajectory 0, step 1") && e.contains("expected 2"),
+            "{e}"
+        );
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0]],"actions":[[0.5, 1]]}}]}}"#
+        ));
+        assert!(e.contains("expected a discrete"), "{e}");
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0]],"actions":[0]}},{{"states":[[0,0],[0,0]],"actions":[1,2]}}]}}"#
+        ));
+        assert!(
+            e.contains("trajectory 1, step 1") && e.contains("Discrete(2)"),
+            "{e}"
+        );
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0]],"actions":[0,1]}}]}}"#
+        ));
+        assert!(e.contains("actions has 2 entries"), "{e}");
+        let e = parse_err(r#"{"format":"optinf-demonstrations","version":1"#);
+        assert!(e.contains("line 1"), "{e}");
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0]],"actions":[0],"extra":1}}]}}"#
+        ));
+        assert!(e.contains("unknown field `extra`"), "{e}");
+    }
+
+    #[test]
+    fn non_finite_values_from_the_api_are_refused() {
+        let t = Trajectory::from_rows(&[vec![0.0, f64::NAN]], Actions::Discrete(vec![0])).unwrap();
+        let e = Dataset::new(Space::unbounded(2), Space::discrete(2), vec![t]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DataError::NonFinite {
+                    trajectory: 0,
+                    step: 0,
+                    column: 1,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let t = Trajectory::from_rows(&[vec![0.0]], Actions::Discrete(vec![0]))
+            .unwrap()
+            .with_rewards(vec![f64::INFINITY])
+            .unwrap();
+        let e = Dataset::new(Space::unbounded(1), Space::discrete(2), vec![t]).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DataError::NonFinite {
+                    field: "rewards",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn empty_trajectory_is_refused_by_the_constructor() {
+        let e = Trajectory::new(DMatrix::zeros(0, 2), Actions::Discrete(vec![])).unwrap_err();
+        assert_eq!(e, DataError::EmptyTrajectory { trajectory: 0 });
+    }
+}

@@ -1,0 +1,145 @@
+//! The EM loop (Sect. 2.2, Table 1's inner loop): E-step, report, stop test, M-step.
+//!
+//! Iteration `i` evaluates the current parameters (E-step), reports them to the observer and stops
+//! if the relative change of the log-likelihood, |L_i − L_{i−1}| / max(1, |L_i|), is below the
+//! tolerance; otherwise it takes an M-step. After the last allowed M-step a final E-step
+//! evaluates the result, so the last report always describes the returned parameters. In imitation
+//! mode (no RL weights) the log-likelihood never decreases, up to the components' regularisers.
+
+use std::time::Instant;
+
+use crate::data::Dataset;
+use crate::em::estep::{OptionStats, e_step};
+use crate::em::mstep::m_step;
+use crate::em::prepared::PreparedData;
+use crate::error::Result;
+use crate::model::OptionModel;
+use crate::spec::EmSpec;
+use crate::weighter::RlWeights;
+
+/// What the observer hears after every E-step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IterationReport {
+    /// 0 for the initial parameters, then the number of M-steps taken.
+    pub iteration: usize,
+    /// Σ_i log p(τ_i) under the current parameters.
+    pub log_likelihood: f64,
+    /// Relative change from the previous report.
+    pub relative_change: Option<f64>,
+    /// Fraction of steps in each option.
+    pub option_usage: Vec<f64>,
+    /// Expected steps per activation of each option.
+    pub mean_duration: Vec<f64>,
+    /// Options that kept their parameters in the M-step before this report.
+    pub kept_options: Vec<usize>,
+    /// Seconds since the loop started.
+    pub seconds: f64,
+}
+
+/// Hooks into the EM loop (progress bars, metrics files, early stopping).
+pub trait EmObserver {
+    /// Called after every E-step. An error stops the loop and is returned.
+    fn observe(&mut self, report: &IterationReport) -> Result<()>;
+}
+
+/// An observer that does nothing.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Silent;
+
+impl EmObserver for Silent {
+    fn observe(&mut self, _: &IterationReport) -> Result<()> {
+        Ok(())
+    }
+}
+
+impl<F: FnMut(&IterationReport) -> Result<()>> EmObserver for F {
+    fn observe(&mut self, report: &IterationReport) -> Result<()> {
+        self(report)
+    }
+}
+
+/// The result of an EM run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EmOutcome {
+    /// Every report, the initial one first.
+    pub history: Vec<IterationReport>,
+    /// True when the tolerance stopped the loop (false when the iteration cap did).
+    pub converged: bool,
+}
+
+impl EmOutcome {
+    /// The log-likelihood of the returned parameters.
+    pub fn log_likelihood(&self) -> f64 {
+        self.history.last().map_or(f64::NAN, |r| r.log_likelihood)
+    }
+
+    /// Number of M-steps taken.
+    pub fn iterations(&self) -> usize {
+        self.history.last().map_or(0, |r| r.iteration)
+    }
+}
+
+/// Relative change of the log-likelihood, scaled by max(1, |L|).
+fn relative_change(previous: f64, current: f64) -> f64 {
+    (current - previous).abs() / current.abs().max(1.0)
+}
+
+/// Runs EM on a data set (imitation learning when `weights` is `None`).
+pub fn run_em(
+    model: &mut OptionModel,
+    data: &Dataset,
+    weights: Option<&RlWeights>,
+    em: &EmSpec,
+    observer: &mut dyn EmObserver,
+) -> Result<EmOutcome> {
+    let prepared = PreparedData::new(model, data)?;
+    if let Some(w) = weights {
+        w.check(data, "RL weights")?;
+    }
+    run_em_prepared(model, &prepared, weights, em, observer)
+}
+
+/// Runs EM on a prepared data set.
+pub fn run_em_prepared(
+    model: &mut OptionModel,
+    data: &PreparedData,
+    weights: Option<&RlWeights>,
+    em: &EmSpec,
+    observer: &mut dyn EmObserver,
+) -> Result<EmOutcome> {
+    em.validate()?;
+    let start = Instant::now();
+    let mut history: Vec<IterationReport> = Vec::new();
+    let mut kept = Vec::new();
+    let mut converged = false;
+    let mut iteration = 0;
+    loop {
+        let estep = e_step(model, data)?;
+        let stats = OptionStats::of(&estep.posteriors, model.options());
+        let change = history
+            .last()
+            .map(|r| relative_change(r.log_likelihood, estep.log_likelihood));
+        let report = IterationReport {
+            iteration,
+            log_likelihood: estep.log_likelihood,
+            relative_change: change,
+            option_usage: stats.usage,
+            mean_duration: stats.mean_duration,
+            kept_options: std::mem::take(&mut kept),
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        observer.observe(&report)?;
+        history.push(report);
+        if change.is_some_and(|c| c < em.tolerance) {
+            converged = true;
+            break;
+        }
+        if iteration >= em.iterations {
+            break;
+        }
+        let m = m_step(model, data, &estep.posteriors, weights, em)?;
+        kept = m.kept_options;
+        iteration += 1;
+    }
+    Ok(EmOutcome { history, converged })
+}

@@ -1,0 +1,21 @@
+//! The EM engine of the option model (Sect. 2.2): component tables, the structured scaled
+//! forward–backward recursion, the M-step weight and target table, initialisation, the loop with
+//! its observer hook, and the most likely option path.
+
+pub mod engine;
+pub mod estep;
+pub mod forward_backward;
+pub mod init;
+pub mod mstep;
+pub mod prepared;
+pub mod tables;
+pub mod viterbi;
+
+pub use engine::{EmObserver, EmOutcome, IterationReport, Silent, run_em, run_em_prepared};
+pub use estep::{EStep, OptionStats, e_step, most_likely_paths};
+pub use forward_backward::{Posterior, forward_backward};
+pub use init::initialize;
+pub use mstep::{MStepReport, m_step};
+pub use prepared::PreparedData;
+pub use tables::{OptionTables, TablesRef};
+pub use viterbi::{ViterbiPath, viterbi};

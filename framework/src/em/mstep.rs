@@ -1,0 +1,279 @@
+//! The M-step (Sect. 2.2.2, Eqs. 13–16; with RL weights Sect. 3.2): weights and targets of every
+//! component from the posteriors γ alone (DESIGN §3), then the weighted fits.
+//!
+//! | component     | rows            | weight                     | target                                    |
+//! |---------------|-----------------|----------------------------|-------------------------------------------|
+//! | sub-policy i  | every step t    | w_t · p(o_t=i\|τ)           | the observed a_t                          |
+//! | termination i | t ≥ 2, at s_t   | w_t · p(o_{t-1}=i\|τ)       | 1 − γ_t(i,0) / p(o_{t-1}=i\|τ)             |
+//! | activation    | every step t    | w_t · Σ_o γ_t(o,1)          | γ_t(·,1) / Σ_o γ_t(o,1)                    |
+//!
+//! p(o_{t-1}=i, b_t=0 | τ) = γ_t(i,0) because b_t = 0 implies the option stays. The termination
+//! sample of the decision b_t takes w_t, the RL weight of the step at which the decision is taken
+//! (the paper writes the weight of the previous step; DESIGN §3 explains the choice). RL weights
+//! arrive as log-weights and are shifted by their maximum before exponentiating; the mass of every
+//! fit is its unweighted posterior mass, so pseudo-counts and regularisers do not depend on the
+//! scale of the RL weights. An option whose mass is below `min_option_mass` keeps its parameters.
+
+use nalgebra::DMatrix;
+
+use crate::component::{FitReport, Parametric, SampleWeights};
+use crate::em::forward_backward::Posterior;
+use crate::em::prepared::PreparedData;
+use crate::error::{Error, Result};
+use crate::model::OptionModel;
+use crate::spec::EmSpec;
+use crate::weighter::RlWeights;
+
+/// What the M-step did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MStepReport {
+    /// Options that kept their sub-policy and termination parameters for want of posterior mass.
+    pub kept_options: Vec<usize>,
+    /// The activation fit.
+    pub activation: FitReport,
+    /// The termination fits (a kept option reports `kept_parameters`).
+    pub terminations: Vec<FitReport>,
+    /// The sub-policy fits.
+    pub sub_policies: Vec<FitReport>,
+}
+
+/// RL weights per stacked row: exp(log w − max log w), 1 without RL weights.
+fn row_weights(data: &PreparedData, weights: Option<&RlWeights>) -> Vec<f64> {
+    let n = data.total_steps();
+    match weights {
+        None => vec![1.0; n],
+        Some(w) => {
+            let max = w
+                .log_weights
+                .iter()
+                .flat_map(|v| v.iter().copied())
+                .filter(|v| v.is_finite())
+                .fold(f64::NEG_INFINITY, f64::max);
+            let shift = if max.is_finite() { max } else { 0.0 };
+            w.log_weights
+                .iter()
+                .flat_map(|v| v.iter().map(move |x| (x - shift).exp()))
+                .collect()
+        }
+    }
+}
+
+/// Raises each step's option marginals to `power` and renormalises them, scaling γ_t(o, ·)
+/// accordingly (HiREPS' sharpened responsibilities).
+fn sharpen(posteriors: &[Posterior], power: f64) -> Vec<Posterior> {
+    posteriors
+        .iter()
+        .map(|p| {
+            let mut q = p.clone();
+            let k = p.options();
+            let raw = q.raw_mut();
+            let mut powered = vec![0.0; k];
+            for t in 0..p.steps() {
+                let row = &mut raw[t * 2 * k..(t + 1) * 2 * k];
+                let mut total = 0.0;
+                for o in 0..k {
+                    let r = row[o] + row[k + o];
+                    powered[o] = if r > 0.0 { r.powf(power) } else { 0.0 };
+                    total += powered[o];
+                }
+                for o in 0..k {
+                    let r = row[o] + row[k + o];
+                    let f = if r > 0.0 && total > 0.0 {
+                        powered[o] / total / r
+                    } else {
+                        0.0
+                    };
+                    row[o] *= f;
+                    row[k + o] *= f;
+                }
+            }
+            q
+        })
+        .collect()
+}
+
+/// Fits a component, then mixes its parameters with the old ones: π̃ = α π_new + (1 − α) π_old.
+fn damped<C: Parametric + ?Sized>(
+    component: &mut C,
+    alpha: f64,
+    fit: impl FnOnce(&mut C) -> Result<FitReport>,
+) -> Result<FitReport> {
+    if alpha >= 1.0 {
+        return fit(component);
+    }
+    let old = component.parameters();
+    let report = fit(component)?;
+    let new = component.parameters();
+    if new.len() != old.len() {
+        return Err(Error::numerical(
+            component.kind().to_string(),
+            format!(
+                "parameter vector changed length in a fit ({} → {}); damping needs a fixed length",
+                old.len(),
+                new.len()
+            ),
+        ));
+    }
+    let mixed: Vec<f64> = new
+        .iter()
+        .zip(&old)
+        .map(|(n, o)| alpha * n + (1.0 - alpha) * o)
+        .collect();
+    component.set_parameters(&mixed)?;
+    Ok(report)
+}
+
+/// One M-step on a prepared data set.
+pub fn m_step(
+    model: &mut OptionModel,
+    data: &PreparedData,
+    posteriors: &[Posterior],
+    weights: Option<&RlWeights>,
+    em: &EmSpec,
+) -> Result<MStepReport> {
+    let k = model.options();
+    let n = data.total_steps();
+    if posteriors.len() != data.trajectories() {
+        return Err(Error::input(
+            "M-step",
+            format!(
+                "{} posteriors for {} trajectories",
+                posteriors.len(),
+                data.trajectories()
+            ),
+        ));
+    }
+    let sharpened;
+    let posteriors = match weights {
+        Some(w) if w.posterior_power != 1.0 => {
+            sharpened = sharpen(posteriors, w.posterior_power);
+            &sharpened[..]
+        }
+        _ => posteriors,
+    };
+    let w = row_weights(data, weights);
+    if w.len() != n {
+        return Err(Error::input(
+            "M-step",
+            format!("{} RL weights for {n} steps", w.len()),
+        ));
+    }
+
+    // Stacked posterior rows: marginal r_t(o), stay γ_t(o,0), switch γ_t(o,1).
+    let mut marginal = vec![0.0; n * k];
+    let mut stay = vec![0.0; n * k];
+    let mut switch = vec![0.0; n * k];
+    for (i, p) in posteriors.iter().enumerate() {
+        let (start, len) = data.span(i);
+        if p.steps() != len || p.options() != k {
+            return Err(Error::input(
+                "M-step",
+                format!("posterior {i} has the wrong shape"),
+            ));
+        }
+        for t in 0..len {
+            let row = start + t;
+            for o in 0..k {
+                let (s, b) = (p.stay(t)[o], p.switch(t)[o]);
+                stay[row * k + o] = s;
+                switch[row * k + o] = b;
+                marginal[row * k + o] = s + b;
+            }
+        }
+    }
+
+    // Sub-policies.
+    let mut kept_options = Vec::new();
+    let mut sub_reports = Vec::with_capacity(k);
+    let mut values = vec![0.0; n];
+    let alpha = em.damping;
+    for o in 0..k {
+        let mut mass = 0.0;
+        for row in 0..n {
+            let r = marginal[row * k + o];
+            values[row] = w[row] * r;
+            mass += r;
+        }
+        if mass < em.min_option_mass || values.iter().all(|v| *v == 0.0) {
+            kept_options.push(o);
+            sub_reports.push(FitReport::kept());
+            continue;
+        }
+        let node = model.sub_policies()[o].node;
+        let phi = data.features().get(node);
+        let sw = SampleWeights::with_mass(&values, mass);
+        let actions = data.actions();
+        let report = damped(model.sub_policy_mut(o), alpha, |c| c.fit(phi, actions, sw))?;
+        sub_reports.push(report);
+    }
+
+    // Terminations.
+    let mut term_reports = Vec::with_capacity(k);
+    let mut targets = vec![0.0; n];
+    for o in 0..k {
+        if kept_options.contains(&o) {
+            term_reports.push(FitReport::kept());
+            continue;
+        }
+        let mut mass = 0.0;
+        for row in 0..n {
+            if data.is_start(row) {
+                values[row] = 0.0;
+                targets[row] = 0.5;
+                continue;
+            }
+            let prev = marginal[(row - 1) * k + o];
+            if prev <= 0.0 {
+                values[row] = 0.0;
+                targets[row] = 0.5;
+                continue;
+            }
+            values[row] = w[row] * prev;
+            targets[row] = (1.0 - stay[row * k + o] / prev).clamp(0.0, 1.0);
+            mass += prev;
+        }
+        if mass < em.min_option_mass || values.iter().all(|v| *v == 0.0) {
+            term_reports.push(FitReport::kept());
+            continue;
+        }
+        let node = model.terminations()[o].node;
+        let phi = data.features().get(node);
+        let sw = SampleWeights::with_mass(&values, mass);
+        let report = damped(model.termination_mut(o), alpha, |c| {
+            c.fit(phi, &targets, sw)
+        })?;
+        term_reports.push(report);
+    }
+
+    // Activation.
+    let mut act_targets = DMatrix::from_element(n, k, 1.0 / k as f64);
+    let mut mass = 0.0;
+    for row in 0..n {
+        let total: f64 = switch[row * k..(row + 1) * k].iter().sum();
+        if total > 0.0 {
+            for o in 0..k {
+                act_targets[(row, o)] = switch[row * k + o] / total;
+            }
+            values[row] = w[row] * total;
+        } else {
+            values[row] = 0.0;
+        }
+        mass += total;
+    }
+    let activation = if mass <= 0.0 || values.iter().all(|v| *v == 0.0) {
+        FitReport::kept()
+    } else {
+        let node = model.activation().node;
+        let phi = data.features().get(node);
+        let sw = SampleWeights::with_mass(&values, mass);
+        damped(model.activation_mut(), alpha, |c| {
+            c.fit(phi, &act_targets, sw)
+        })?
+    };
+    Ok(MStepReport {
+        kept_options,
+        activation,
+        terminations: term_reports,
+        sub_policies: sub_reports,
+    })
+}

@@ -1,0 +1,58 @@
+//! # optinf-framework
+//!
+//! The core of optinf, a framework that discovers options — temporally extended sub-policies —
+//! by probabilistic inference (Daniel, van Hoof, Peters, Neumann, "Probabilistic inference for
+//! determining options in reinforcement learning", Machine Learning 2016).
+//!
+//! An option model is an activation policy π(o|s), one termination policy π(b|s,ō) per option and
+//! one sub-policy π(a|s,o) per option. It is a special hidden Markov model over (o_t, b_t); a
+//! Baum–Welch EM infers every component from state–action trajectories, and multiplying the
+//! M-step weights by RL weights turns imitation into reinforcement learning (the paper's Table 1).
+//!
+//! This crate holds:
+//! * [`space`], [`data`]: spaces, trajectories, data sets and the demonstrations file format;
+//! * [`component`], [`env`], [`weighter`]: the traits every component, environment and RL weighter
+//!   implements (built-in or plugin);
+//! * [`registry`]: kind → factory tables; [`graph`], [`spec`], [`model`]: the JSON spec graph and
+//!   the option model built from it;
+//! * [`em`]: the structured forward–backward E-step, the M-step, initialisation and the loop;
+//! * [`policy`]: the hierarchical policy and its rollouts.
+//!
+//! It depends on none of the other optinf crates: components, environments and learners register
+//! themselves through [`registry::Registry`], exactly as plugins do.
+//!
+//! ```
+//! use optinf_framework::space::Space;
+//! let s: Space = serde_json::from_str(r#"{"type": "discrete", "n": 4}"#).unwrap();
+//! assert_eq!(s.dim(), 1);
+//! ```
+
+pub mod component;
+pub mod data;
+pub mod em;
+pub mod env;
+pub mod error;
+pub mod graph;
+pub mod io;
+pub mod model;
+pub mod policy;
+pub mod registry;
+pub mod rng;
+pub mod space;
+pub mod spec;
+pub mod weighter;
+
+pub use component::{
+    Activation, FeatureMap, FitReport, Parametric, SampleWeights, SubPolicy, Termination,
+};
+pub use data::{Action, Actions, Dataset, Trajectory};
+pub use env::{Environment, Step};
+pub use error::{Error, Result};
+pub use model::OptionModel;
+pub use registry::{Origin, Registry};
+pub use space::Space;
+pub use spec::ModelSpec;
+pub use weighter::{RlWeights, Weighter};
+
+/// The framework's version, checked by the plugin loader.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

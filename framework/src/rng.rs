@@ -1,0 +1,23 @@
+//! Seeded random number generators.
+//!
+//! Every run takes a seed. Each independent consumer (initialisation, trajectory `i` of a batch of
+//! rollouts, ...) draws from its own ChaCha8 stream of that seed, so results do not depend on the
+//! order in which threads run.
+
+use rand::SeedableRng;
+pub use rand::rngs::ChaCha8Rng;
+
+/// The generator for `seed`, stream `stream`.
+pub fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    rng
+}
+
+/// Well-known stream numbers, so that consumers never share a stream by accident.
+pub mod streams {
+    /// Model initialisation.
+    pub const INIT: u64 = 1;
+    /// Rollouts: episode `i` uses `ROLLOUT_BASE + i`.
+    pub const ROLLOUT_BASE: u64 = 1 << 32;
+}

@@ -1,0 +1,306 @@
+//! The E-step against exact references: brute-force enumeration of every (o_{1:T}, b_{1:T}) path,
+//! and a plain forward pass over the expanded 2K-state HMM.
+
+use optinf_framework::em::{OptionTables, forward_backward, viterbi};
+use optinf_framework::rng::seeded;
+use rand::{Rng, RngExt};
+
+/// Random state-dependent tables: every step has its own activation, terminations and
+/// likelihoods. With probability `edge` a termination is exactly 0 or 1.
+fn random_tables(
+    rng: &mut dyn Rng,
+    t_len: usize,
+    k: usize,
+    edge: f64,
+    ll_scale: f64,
+) -> OptionTables {
+    let mut log_lik = vec![0.0; t_len * k];
+    let mut act = vec![0.0; t_len * k];
+    let mut term = vec![0.0; t_len * k];
+    for t in 0..t_len {
+        let mut s = 0.0;
+        for o in 0..k {
+            let v: f64 = rng.random::<f64>() + 0.05;
+            act[t * k + o] = v;
+            s += v;
+        }
+        for o in 0..k {
+            act[t * k + o] /= s;
+            log_lik[t * k + o] = -ll_scale * rng.random::<f64>();
+            let u: f64 = rng.random();
+            term[t * k + o] = if u < edge / 2.0 {
+                0.0
+            } else if u < edge {
+                1.0
+            } else {
+                rng.random()
+            };
+        }
+    }
+    OptionTables::new(t_len, k, log_lik, act, term).unwrap()
+}
+
+/// The joint probability of one latent path, straight from Eqs. 1 and 4.
+fn path_prob(tab: &OptionTables, options: &[usize], terms: &[bool]) -> f64 {
+    let r = tab.as_ref();
+    let k = r.options;
+    let mut p = r.activation[options[0]] * r.log_lik[options[0]].exp();
+    for t in 1..r.steps {
+        let (prev, o) = (options[t - 1], options[t]);
+        let beta = r.termination[t * k + prev];
+        let step = if terms[t] {
+            beta * r.activation[t * k + o]
+        } else if o == prev {
+            1.0 - beta
+        } else {
+            0.0
+        };
+        p *= step * r.log_lik[t * k + o].exp();
+    }
+    p
+}
+
+/// Every consistent path: o_{1:T} ∈ K^T, b_1 = 1, b_{2:T} ∈ {0,1}^{T−1}.
+fn all_paths(t_len: usize, k: usize) -> Vec<(Vec<usize>, Vec<bool>)> {
+    let mut out = Vec::new();
+    let total = k.pow(t_len as u32) * (1usize << (t_len - 1));
+    for code in 0..total {
+        let mut c = code;
+        let mut options = vec![0; t_len];
+        let mut terms = vec![true; t_len];
+        for o in options.iter_mut() {
+            *o = c % k;
+            c /= k;
+        }
+        for b in terms.iter_mut().skip(1) {
+            *b = c % 2 == 1;
+            c /= 2;
+        }
+        out.push((options, terms));
+    }
+    out
+}
+
+#[test]
+fn posteriors_equal_brute_force_enumeration_on_random_models() {
+    let mut rng = seeded(11, 0);
+    let mut cases = 0;
+    for case in 0..240 {
+        let t_len = 1 + case % 6;
+        let k = 1 + (case / 6) % 3;
+        let edge = if case % 4 == 0 { 0.3 } else { 0.0 };
+        let tab = random_tables(&mut rng, t_len, k, edge, 3.0);
+        let mut z = 0.0;
+        let mut gamma = vec![0.0; t_len * 2 * k];
+        for (options, terms) in all_paths(t_len, k) {
+            let p = path_prob(&tab, &options, &terms);
+            z += p;
+            for t in 0..t_len {
+                gamma[t * 2 * k + usize::from(terms[t]) * k + options[t]] += p;
+            }
+        }
+        let post = forward_backward(tab.as_ref()).unwrap();
+        assert!(
+            (post.log_likelihood() - z.ln()).abs() < 1e-10,
+            "case {case}: log p {} vs brute force {}",
+            post.log_likelihood(),
+            z.ln()
+        );
+        for t in 0..t_len {
+            for o in 0..k {
+                for b in [false, true] {
+                    let exact = gamma[t * 2 * k + usize::from(b) * k + o] / z;
+                    let got = post.gamma(t, o, b);
+                    assert!(
+                        (got - exact).abs() < 1e-10,
+                        "case {case} t {t} o {o} b {b}: {got} vs {exact}"
+                    );
+                }
+            }
+        }
+        cases += 1;
+    }
+    assert!(cases >= 200);
+}
+
+#[test]
+fn viterbi_equals_brute_force_maximum() {
+    let mut rng = seeded(12, 0);
+    for case in 0..200 {
+        let t_len = 1 + case % 6;
+        let k = 1 + (case / 6) % 3;
+        let tab = random_tables(
+            &mut rng,
+            t_len,
+            k,
+            if case % 3 == 0 { 0.3 } else { 0.0 },
+            3.0,
+        );
+        let (mut best, mut best_p) = (None, -1.0);
+        for (options, terms) in all_paths(t_len, k) {
+            let p = path_prob(&tab, &options, &terms);
+            if p > best_p {
+                best_p = p;
+                best = Some((options, terms));
+            }
+        }
+        let v = viterbi(tab.as_ref()).unwrap();
+        assert!((v.log_prob - best_p.ln()).abs() < 1e-10, "case {case}");
+        // The returned path must itself have the maximal probability (ties may pick another).
+        let p = path_prob(&tab, &v.options, &v.terminations);
+        assert!(
+            (p.ln() - best_p.ln()).abs() < 1e-10,
+            "case {case}: path {:?} vs {:?}",
+            v,
+            best
+        );
+    }
+}
+
+/// A plain HMM forward pass over the expanded chain with states (o, b), O(T·(2K)²).
+fn expanded_hmm_log_likelihood(tab: &OptionTables) -> f64 {
+    let r = tab.as_ref();
+    let k = r.options;
+    let n = 2 * k;
+    let state = |o: usize, b: usize| b * k + o;
+    let mut alpha = vec![0.0; n];
+    for o in 0..k {
+        alpha[state(o, 1)] = r.activation[o] * r.log_lik[o].exp();
+    }
+    let mut c: f64 = alpha.iter().sum();
+    alpha.iter_mut().for_each(|a| *a /= c);
+    let mut log_p = c.ln();
+    for t in 1..r.steps {
+        // A_t[(o', b'), (o, b)] = p(o_t = o, b_t = b | o_{t-1} = o').
+        let mut trans = vec![0.0; n * n];
+        for op in 0..k {
+            let beta = r.termination[t * k + op];
+            for bp in 0..2 {
+                let from = state(op, bp);
+                trans[from * n + state(op, 0)] += 1.0 - beta;
+                for o in 0..k {
+                    trans[from * n + state(o, 1)] += beta * r.activation[t * k + o];
+                }
+            }
+        }
+        let mut next = vec![0.0; n];
+        for (to, nx) in next.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for (from, a) in alpha.iter().enumerate() {
+                s += a * trans[from * n + to];
+            }
+            *nx = s * r.log_lik[t * k + to % k].exp();
+        }
+        c = next.iter().sum();
+        next.iter_mut().for_each(|a| *a /= c);
+        log_p += c.ln();
+        alpha = next;
+    }
+    log_p
+}
+
+#[test]
+fn log_likelihood_equals_expanded_hmm_forward_pass() {
+    let mut rng = seeded(13, 0);
+    for case in 0..30 {
+        let k = 1 + case % 4;
+        let tab = random_tables(&mut rng, 500, k, 0.05, 2.0);
+        let got = forward_backward(tab.as_ref()).unwrap().log_likelihood();
+        let want = expanded_hmm_log_likelihood(&tab);
+        assert!(
+            (got - want).abs() < 1e-9,
+            "case {case} (K = {k}): {got} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn posteriors_sum_to_one_at_every_step() {
+    let mut rng = seeded(14, 0);
+    let tab = random_tables(&mut rng, 300, 4, 0.1, 5.0);
+    let post = forward_backward(tab.as_ref()).unwrap();
+    for t in 0..300 {
+        let s: f64 = post.stay(t).iter().chain(post.switch(t)).sum();
+        assert!((s - 1.0).abs() < 1e-12, "t {t}: {s}");
+    }
+    // b_1 = 1: nothing stays at the first step.
+    assert!(post.stay(0).iter().all(|g| *g == 0.0));
+}
+
+#[test]
+fn a_million_steps_of_tiny_likelihoods_stay_finite_and_exact() {
+    let (t_len, k) = (1_000_000, 3);
+    // Equal likelihoods e^-500 for every option: p(τ) = e^{-500 T} exactly, since the latent
+    // transitions sum to one.
+    let log_lik = vec![-500.0; t_len * k];
+    let act: Vec<f64> = (0..t_len * k).map(|i| [0.2, 0.3, 0.5][i % k]).collect();
+    let term: Vec<f64> = (0..t_len * k)
+        .map(|i| [0.0, 0.5, 1.0][(i / k) % 3])
+        .collect();
+    let tab = OptionTables::new(t_len, k, log_lik, act, term).unwrap();
+    let post = forward_backward(tab.as_ref()).unwrap();
+    let want = -500.0 * t_len as f64;
+    assert!(post.log_likelihood().is_finite());
+    assert!(
+        ((post.log_likelihood() - want) / want).abs() < 1e-12,
+        "{}",
+        post.log_likelihood()
+    );
+    assert!(post.raw().iter().all(|g| g.is_finite() && *g >= 0.0));
+    // Distinct likelihoods around e^-500 (one option 10 nats better at every step).
+    let log_lik: Vec<f64> = (0..t_len * k)
+        .map(|i| if i % k == 1 { -490.0 } else { -500.0 })
+        .collect();
+    let act = vec![1.0 / 3.0; t_len * k];
+    let term = vec![0.1; t_len * k];
+    let tab = OptionTables::new(t_len, k, log_lik, act, term).unwrap();
+    let post = forward_backward(tab.as_ref()).unwrap();
+    assert!(post.log_likelihood().is_finite());
+    assert!(post.raw().iter().all(|g| g.is_finite()));
+    assert!(post.option_marginal(t_len / 2, 1) > 0.99);
+}
+
+#[test]
+fn one_option_and_one_step_are_exact() {
+    // K = 1: log p is the sum of the log-likelihoods, whatever the terminations.
+    let log_lik = vec![-1.0, -2.0, -3.0];
+    let tab = OptionTables::new(3, 1, log_lik, vec![1.0; 3], vec![0.0, 1.0, 0.0]).unwrap();
+    let post = forward_backward(tab.as_ref()).unwrap();
+    assert!((post.log_likelihood() + 6.0).abs() < 1e-14);
+    assert_eq!(post.gamma(1, 0, true), 1.0);
+    assert_eq!(post.gamma(2, 0, false), 1.0);
+    // T = 1: p = Σ_o η(o) ℓ(o).
+    let tab = OptionTables::new(
+        1,
+        2,
+        vec![(0.5f64).ln(), (0.25f64).ln()],
+        vec![0.4, 0.6],
+        vec![0.3, 0.3],
+    )
+    .unwrap();
+    let post = forward_backward(tab.as_ref()).unwrap();
+    let p: f64 = 0.4 * 0.5 + 0.6 * 0.25;
+    assert!((post.log_likelihood() - p.ln()).abs() < 1e-14);
+    assert!((post.gamma(0, 0, true) - 0.2 / p).abs() < 1e-14);
+}
+
+#[test]
+fn impossible_data_is_a_typed_error_not_nan() {
+    // Option 0 never terminates and explains only the first action; option 1 only the second.
+    let ninf = f64::NEG_INFINITY;
+    let log_lik = vec![0.0, ninf, ninf, 0.0];
+    let tab = OptionTables::new(
+        2,
+        2,
+        log_lik,
+        vec![1.0, 0.0, 0.5, 0.5],
+        vec![0.0, 0.0, 0.0, 0.0],
+    )
+    .unwrap();
+    let err = forward_backward(tab.as_ref()).unwrap_err();
+    assert!(err.to_string().contains("step 1"), "{err}");
+    let bad = OptionTables::new(1, 1, vec![f64::NAN], vec![1.0], vec![0.0]).unwrap_err();
+    assert!(bad.to_string().contains("log-likelihood is NaN"), "{bad}");
+    let bad = OptionTables::new(2, 1, vec![0.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.5]).unwrap_err();
+    assert!(bad.to_string().contains("termination is 1.5"), "{bad}");
+}
