@@ -28,6 +28,7 @@
 //! ```
 
 pub mod component;
+pub mod conformance;
 pub mod data;
 pub mod em;
 pub mod env;
