@@ -1,0 +1,99 @@
+//! Helpers shared by the workspace integration tests.
+#![allow(dead_code)]
+
+use optinf_framework::data::{Action, Dataset};
+use optinf_framework::env::{Environment, Step};
+use optinf_framework::error::{Error, Result};
+use optinf_framework::model::OptionModel;
+use optinf_framework::policy::ActionMode;
+use optinf_framework::rng::{seeded, streams};
+use optinf_framework::space::Space;
+use rand::{Rng, RngExt};
+use serde_json::{Value, json};
+
+/// An environment whose discrete states are drawn i.i.d. uniformly at every step, whatever the
+/// action: the option model does not model transitions, so any state sequence is valid data.
+#[derive(Debug, Clone)]
+pub struct IidStates {
+    pub states: usize,
+    pub actions: usize,
+    pub horizon: usize,
+    pub t: usize,
+}
+
+impl Environment for IidStates {
+    fn kind(&self) -> &str {
+        "iid_states"
+    }
+    fn observation_space(&self) -> Space {
+        Space::discrete(self.states)
+    }
+    fn action_space(&self) -> Space {
+        Space::discrete(self.actions)
+    }
+    fn max_steps(&self) -> usize {
+        self.horizon
+    }
+    fn reset(&mut self, rng: &mut dyn Rng) -> Result<Vec<f64>> {
+        self.t = 0;
+        Ok(vec![rng.random_range(0..self.states) as f64])
+    }
+    fn step(&mut self, action: &Action, rng: &mut dyn Rng) -> Result<Step> {
+        match action {
+            Action::Discrete(a) if *a < self.actions => {}
+            _ => return Err(Error::input("iid_states", "bad action")),
+        }
+        self.t += 1;
+        Ok(Step {
+            observation: vec![rng.random_range(0..self.states) as f64],
+            reward: 0.0,
+            terminated: false,
+            truncated: self.t >= self.horizon,
+        })
+    }
+    fn to_spec(&self) -> Value {
+        json!({})
+    }
+}
+
+/// A tabular option model spec with the given tables (rows: states).
+pub fn tabular_spec(
+    activation: &[Vec<f64>],
+    termination: &[Vec<f64>],
+    sub_policy: &[Vec<f64>],
+    pseudo_count: f64,
+) -> Value {
+    let k = sub_policy.len();
+    json!({
+        "options": k,
+        "activation": {"type": "tabular", "pseudo_count": pseudo_count, "probs": activation},
+        "termination": termination.iter().map(|p| json!({"type": "tabular", "pseudo_count": pseudo_count, "probs": p})).collect::<Vec<_>>(),
+        "sub_policy": sub_policy.iter().map(|p| json!({"type": "categorical", "pseudo_count": pseudo_count, "probs": p})).collect::<Vec<_>>(),
+        "init": {"type": "none"}
+    })
+}
+
+/// Builds a model from a JSON spec against the given spaces.
+pub fn build(spec: &Value, obs: &Space, act: &Space) -> OptionModel {
+    let registry = optinf::registry().unwrap();
+    let spec = OptionModel::parse_spec(&spec.to_string(), "test spec").unwrap();
+    OptionModel::build(&spec, &registry, Some(obs), Some(act)).unwrap()
+}
+
+/// `episodes` rollouts of `model` in `env`, episode i on its own seeded stream.
+pub fn sample(
+    model: &OptionModel,
+    env: &mut dyn Environment,
+    episodes: usize,
+    seed: u64,
+) -> Dataset {
+    let trajectories = (0..episodes)
+        .map(|i| {
+            let mut rng = seeded(seed, streams::ROLLOUT_BASE + i as u64);
+            model
+                .rollout(env, ActionMode::Sample, None, &mut rng)
+                .unwrap()
+        })
+        .collect();
+    Dataset::new(env.observation_space(), env.action_space(), trajectories).unwrap()
+}
