@@ -1,6 +1,8 @@
 //! EM end to end with the tabular components: the termination off-by-one, monotonicity of the
 //! marginal log-likelihood, and recovery of a known option model.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use common::{IidStates, build, sample, tabular_spec};
@@ -231,10 +233,12 @@ fn recover(truth: &Truth, seed: u64) {
     let learned_act = model.activation().component.parameters(); // n × K row-major
     let eta = |s: usize, o: usize| learned_act[s * k + perm[o]];
     for o in 0..k {
-        for a in 0..m {
-            let q = truth.sub_policy[o][a];
+        for (a, (&q, &got)) in truth.sub_policy[o]
+            .iter()
+            .zip(&learned_sub[perm[o]])
+            .enumerate()
+        {
             let tol = 5.0 * 2f64.sqrt() * (q * (1.0 - q) / n_o[o]).sqrt();
-            let got = learned_sub[perm[o]][a];
             assert!(
                 (got - q).abs() < tol,
                 "K={k}: sub-policy {o} action {a}: {got:.4} vs {q} (tol {tol:.4})"

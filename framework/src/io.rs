@@ -17,7 +17,8 @@ pub enum Overwrite {
 
 /// Writes `bytes` to `path` atomically: the data goes to a temporary file in the same folder, is
 /// flushed to disk, and is then renamed over the target, so a reader never sees a half-written file
-/// and an interrupted write leaves the old file (or none) in place.
+/// and an interrupted write leaves the old file (or none) in place. Missing parent folders are
+/// created.
 pub fn write_atomic(path: &Path, bytes: &[u8], overwrite: Overwrite) -> Result<()> {
     if overwrite == Overwrite::Never && path.exists() {
         return Err(Error::AlreadyExists {
@@ -34,6 +35,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8], overwrite: Overwrite) -> Result<(
         .unwrap_or_else(|| "out".into());
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     let result = (|| {
+        fs::create_dir_all(&dir)?;
         let mut f = fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;

@@ -11,7 +11,7 @@
 //!
 //! This crate holds:
 //! * [`space`], [`data`]: spaces, trajectories, data sets and the demonstrations file format;
-//! * [`component`], [`env`], [`weighter`]: the traits every component, environment and RL weighter
+//! * [`component`], [`env`](mod@env), [`weighter`]: the traits every component, environment and RL weighter
 //!   implements (built-in or plugin);
 //! * [`registry`]: kind → factory tables; [`graph`], [`spec`], [`model`]: the JSON spec graph and
 //!   the option model built from it;

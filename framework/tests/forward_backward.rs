@@ -1,6 +1,8 @@
 //! The E-step against exact references: brute-force enumeration of every (o_{1:T}, b_{1:T}) path,
 //! and a plain forward pass over the expanded 2K-state HMM.
 
+#![allow(clippy::unwrap_used)]
+
 use optinf_framework::em::{OptionTables, forward_backward, viterbi};
 use optinf_framework::rng::seeded;
 use rand::{Rng, RngExt};

@@ -1,5 +1,5 @@
 //! Helpers shared by the workspace integration tests.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)]
 
 use optinf_framework::data::{Action, Dataset};
 use optinf_framework::env::{Environment, Step};

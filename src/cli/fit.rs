@@ -1,0 +1,86 @@
+//! `optinf fit`: imitation learning by EM.
+
+use std::path::Path;
+
+use optinf_framework::em::{IterationReport, initialize, run_em};
+use optinf_framework::{Dataset, Error, OptionModel};
+use serde_json::json;
+
+use super::{check_output, overwrite};
+
+fn format_usage(v: &[f64]) -> String {
+    v.iter()
+        .map(|u| format!("{u:.2}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+pub fn run(
+    spec_path: &Path,
+    data_path: &Path,
+    out: &Path,
+    seed: Option<u64>,
+    force: bool,
+    quiet: bool,
+) -> Result<(), Error> {
+    check_output(out, force)?;
+    let registry = optinf::registry()?;
+    let spec = OptionModel::read_spec(spec_path)?;
+    let data = Dataset::read(data_path)?;
+    let mut model = OptionModel::for_data(&spec, &registry, &data)?;
+    let seed = seed.unwrap_or(spec.seed);
+    initialize(&mut model, Some(&data), &spec.init, seed)?;
+    if !quiet {
+        eprintln!(
+            "fitting {} options to {} trajectories ({} steps) from {}",
+            model.options(),
+            data.len(),
+            data.total_steps(),
+            data_path.display()
+        );
+        eprintln!(
+            "{:>5}  {:>16}  {:>10}  option usage",
+            "iter", "log-likelihood", "rel.change"
+        );
+    }
+    let mut observer = |r: &IterationReport| -> Result<(), Error> {
+        if !quiet {
+            let change = r
+                .relative_change
+                .map_or("-".to_string(), |c| format!("{c:.2e}"));
+            eprintln!(
+                "{:>5}  {:>16.4}  {:>10}  {}",
+                r.iteration,
+                r.log_likelihood,
+                change,
+                format_usage(&r.option_usage)
+            );
+        }
+        Ok(())
+    };
+    let outcome = run_em(&mut model, &data, None, &spec.em, &mut observer)?;
+    model.set_fitted(json!({
+        "data": data_path.display().to_string(),
+        "seed": seed,
+        "init": spec.init,
+        "em_iterations": outcome.iterations(),
+        "converged": outcome.converged,
+        "log_likelihood": outcome.log_likelihood(),
+        "log_likelihood_history": outcome.history.iter().map(|r| r.log_likelihood).collect::<Vec<_>>(),
+    }));
+    model.save(out, overwrite(force))?;
+    if !quiet {
+        eprintln!(
+            "{} after {} EM iterations: log-likelihood {:.4}; model written to {}",
+            if outcome.converged {
+                "converged"
+            } else {
+                "stopped at the iteration cap"
+            },
+            outcome.iterations(),
+            outcome.log_likelihood(),
+            out.display()
+        );
+    }
+    Ok(())
+}
