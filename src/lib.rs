@@ -18,3 +18,5 @@ pub fn registry() -> optinf_framework::Result<Registry> {
     optinf_rl::register(&mut registry)?;
     Ok(registry)
 }
+
+pub mod plots;
