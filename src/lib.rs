@@ -20,3 +20,4 @@ pub fn registry() -> optinf_framework::Result<Registry> {
 }
 
 pub mod plots;
+pub mod experiment;

@@ -1,7 +1,9 @@
 //! The subcommands of `optinf`.
 
+mod demos;
 mod fit;
 mod list;
+mod run;
 mod score;
 
 use std::path::PathBuf;
@@ -63,6 +65,49 @@ enum Command {
     },
     /// List every registered kind with its origin.
     List,
+    /// Run an experiment spec end to end into a new run folder.
+    Run {
+        /// The experiment spec (JSON), e.g. experiments/pendulum-imitation.json.
+        spec: PathBuf,
+        /// Run the spec's quick variant (fewer seeds and rollouts).
+        #[arg(long)]
+        quick: bool,
+        /// The run folder (default: runs/<name>-<timestamp>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Reuse an existing --out folder, replacing its files.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Redraw the plots of a run folder.
+    Plot {
+        /// The run folder.
+        run: PathBuf,
+    },
+    /// Record demonstrations of an environment's demonstration policy.
+    Demos {
+        /// The environment kind (pendulum, two_rooms, corridors, obstacles, grid).
+        #[arg(long)]
+        env: String,
+        /// The environment's settings as JSON, e.g. '{"map": "my-map.txt"}'.
+        #[arg(long)]
+        env_params: Option<String>,
+        /// The demonstrator's settings as JSON, e.g. '{"noise_std": 20}'.
+        #[arg(long)]
+        settings: Option<String>,
+        /// Number of episodes.
+        #[arg(long, default_value_t = 5)]
+        episodes: usize,
+        /// Seed (episode i uses its own stream of it).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Where to write the demonstrations file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace --out if it exists.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 /// Runs the parsed command line.
@@ -90,6 +135,17 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             force,
         } => score::run(&model, &data, posteriors.as_deref(), segment, force),
         Command::List => list::run(),
+        Command::Run { spec, quick, out, force } => run::run(&spec, quick, out, force),
+        Command::Plot { run } => run::redraw(&run),
+        Command::Demos {
+            env,
+            env_params,
+            settings,
+            episodes,
+            seed,
+            out,
+            force,
+        } => demos::run(&env, env_params.as_deref(), settings.as_deref(), episodes, seed, &out, force),
     }
 }
 

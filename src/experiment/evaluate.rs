@@ -1,0 +1,110 @@
+//! Evaluation of a fitted model: rollouts of the hierarchical policy in the environment, scored
+//! by the experiment's success criterion.
+
+use optinf_framework::data::Trajectory;
+use optinf_framework::env::Environment;
+use optinf_framework::error::Result;
+use optinf_framework::policy::ActionMode;
+use optinf_framework::rng::seeded;
+use optinf_framework::OptionModel;
+use serde::Serialize;
+
+use super::spec::Success;
+
+/// Stream base of evaluation rollouts (distinct from the demonstrations' streams).
+pub const EVALUATION_BASE: u64 = 2 << 32;
+/// Stream base of mean-action evaluation rollouts.
+pub const MEAN_EVALUATION_BASE: u64 = 3 << 32;
+
+/// Whether one episode succeeded.
+pub fn succeeded(success: &Success, trajectory: &Trajectory) -> bool {
+    match success {
+        Success::PendulumUpright { threshold, last_steps } => {
+            let states = trajectory.states();
+            let t = trajectory.len();
+            if t < *last_steps || states.ncols() != 3 {
+                return false;
+            }
+            (t - last_steps..t).all(|i| {
+                let theta = states[(i, 0)].atan2(states[(i, 1)]);
+                theta.abs() < *threshold
+            })
+        }
+        Success::Terminated => trajectory.terminated(),
+    }
+}
+
+/// What the rollouts of one model showed.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Evaluation {
+    /// Rollouts per mode.
+    pub rollouts: usize,
+    /// Fraction of successful rollouts of the stochastic policy (actions sampled).
+    pub success_rate: Option<f64>,
+    /// Fraction of successful rollouts with the sub-policies' mean actions.
+    pub success_rate_mean_action: Option<f64>,
+    /// Average reward per step over the stochastic rollouts.
+    pub average_reward: f64,
+    /// Average return (sum of rewards) over the stochastic rollouts.
+    pub average_return: f64,
+    /// Fraction of rollout steps spent in each option.
+    pub option_usage: Vec<f64>,
+    /// Average number of steps an option stays active once activated.
+    pub mean_duration: f64,
+}
+
+/// Runs `n` rollouts with each action mode from stream bases derived from `seed`; returns the
+/// evaluation and the first `keep` stochastic rollouts.
+pub fn evaluate(
+    model: &OptionModel,
+    env: &mut dyn Environment,
+    n: usize,
+    success: Option<&Success>,
+    seed: u64,
+    keep: usize,
+) -> Result<(Evaluation, Vec<Trajectory>)> {
+    let k = model.options();
+    let mut usage = vec![0.0; k];
+    let (mut wins, mut wins_mean) = (0usize, 0usize);
+    let (mut reward_per_step, mut total_return) = (0.0, 0.0);
+    let (mut steps, mut activations) = (0usize, 0usize);
+    let mut kept = Vec::new();
+    for i in 0..n {
+        let mut rng = seeded(seed, EVALUATION_BASE + i as u64);
+        let t = model.rollout(env, ActionMode::Sample, None, &mut rng)?;
+        if let Some(s) = success {
+            wins += usize::from(succeeded(s, &t));
+        }
+        reward_per_step += t.total_reward() / t.len() as f64;
+        total_return += t.total_reward();
+        if let Some(l) = t.latent() {
+            for o in &l.options {
+                usage[*o] += 1.0;
+            }
+            // A termination that re-selects the same option does not end its activation.
+            activations += 1 + l.options.windows(2).filter(|w| w[0] != w[1]).count();
+        }
+        steps += t.len();
+        if kept.len() < keep {
+            kept.push(t);
+        }
+        if success.is_some() {
+            let mut rng = seeded(seed, MEAN_EVALUATION_BASE + i as u64);
+            let t = model.rollout(env, ActionMode::Mean, None, &mut rng)?;
+            wins_mean += usize::from(success.is_some_and(|s| succeeded(s, &t)));
+        }
+    }
+    let nf = n.max(1) as f64;
+    Ok((
+        Evaluation {
+            rollouts: n,
+            success_rate: success.map(|_| wins as f64 / nf),
+            success_rate_mean_action: success.map(|_| wins_mean as f64 / nf),
+            average_reward: reward_per_step / nf,
+            average_return: total_return / nf,
+            option_usage: usage.iter().map(|u| u / steps.max(1) as f64).collect(),
+            mean_duration: steps as f64 / activations.max(1) as f64,
+        },
+        kept,
+    ))
+}

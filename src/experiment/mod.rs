@@ -1,0 +1,211 @@
+//! Experiments: `optinf run SPEC` runs an experiment spec end to end — environment, data source,
+//! model, EM, evaluation rollouts — into a new run folder holding the spec, the fitted models,
+//! metrics as JSON lines, a summary and plots.
+
+pub mod evaluate;
+pub mod folder;
+pub mod imitation;
+pub mod pendulum_plots;
+pub mod report;
+pub mod spec;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use optinf_framework::error::{Error, Result};
+use optinf_framework::io::read_text;
+use optinf_framework::Dataset;
+use rayon::prelude::*;
+use serde_json::{Value, json};
+
+use folder::RunFolder;
+use imitation::{JobResult, JobSummary, run_job};
+use report::{VariantSummary, markdown, summarize};
+use spec::{DataSource, ExperimentSpec, merge_patch, set_pointer};
+
+/// How to run an experiment.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Apply the spec's `quick` patch.
+    pub quick: bool,
+    /// The run folder (default: `runs/<name>-<timestamp>`).
+    pub out: Option<PathBuf>,
+    /// Reuse an existing `out` folder, replacing its files.
+    pub force: bool,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// The run folder.
+    pub folder: PathBuf,
+    /// Per-variant aggregates.
+    pub variants: Vec<VariantSummary>,
+    /// Per-job summaries.
+    pub jobs: Vec<JobSummary>,
+    /// Plot files written.
+    pub plots: Vec<PathBuf>,
+    /// Wall time.
+    pub seconds: f64,
+}
+
+/// Reads an experiment spec, applying the quick patch if asked.
+pub fn read_spec(path: &Path, quick: bool) -> Result<(ExperimentSpec, Value)> {
+    let text = read_text(path)?;
+    let place = path.display().to_string();
+    let mut value: Value = serde_json::from_str(&text).map_err(|e| Error::json(&place, &e))?;
+    if quick {
+        if let Some(patch) = value.get("quick").cloned() {
+            merge_patch(&mut value, &patch);
+            if let Some(name) = value.get("name").and_then(Value::as_str).map(|n| format!("{n}-quick")) {
+                value["name"] = json!(name);
+            }
+        }
+    }
+    let spec = parse_spec(&value, &place)?;
+    Ok((spec, value))
+}
+
+fn parse_spec(value: &Value, place: &str) -> Result<ExperimentSpec> {
+    let spec: ExperimentSpec = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
+        let path = e.path().to_string();
+        Error::Json {
+            place: if path == "." { place.to_string() } else { format!("{place}: field `{path}`") },
+            line: 0,
+            column: 0,
+            message: e.into_inner().to_string(),
+        }
+    })?;
+    spec.validate()?;
+    Ok(spec)
+}
+
+/// The variants of an experiment: (name, spec with the variant's setting applied).
+fn variants(spec: &ExperimentSpec, value: &Value) -> Result<Vec<(String, ExperimentSpec)>> {
+    match &spec.sweep {
+        None => Ok(vec![("main".to_string(), spec.clone())]),
+        Some(sweep) => sweep
+            .values
+            .iter()
+            .map(|v| {
+                let mut patched = value.clone();
+                set_pointer(&mut patched, &sweep.path, v.clone())?;
+                let name = format!("{}-{}", sweep.name, v.to_string().trim_matches('"'));
+                Ok((name, parse_spec(&patched, "sweep variant")?))
+            })
+            .collect(),
+    }
+}
+
+/// Runs an experiment spec file.
+pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
+    let start = Instant::now();
+    let (spec, value) = read_spec(path, options.quick)?;
+    let registry = crate::registry()?;
+    let variants = variants(&spec, &value)?;
+    let seeds = spec.seeds.list();
+    // Check every variant's model and environment before any work starts.
+    for (name, v) in &variants {
+        let env = imitation::build_environment(&registry, &v.environment)?;
+        let model_spec: optinf_framework::ModelSpec = serde_json::from_value(v.model.clone()).map_err(|e| Error::Json {
+            place: format!("variant {name}: model"),
+            line: 0,
+            column: 0,
+            message: e.to_string(),
+        })?;
+        optinf_framework::OptionModel::build(&model_spec, &registry, Some(&env.observation_space()), Some(&env.action_space()))?;
+    }
+    let folder = match &options.out {
+        Some(p) => RunFolder::create(p, options.force)?,
+        None => RunFolder::fresh(Path::new("runs"), &spec.name)?,
+    };
+    folder.write_json("spec.json", &value)?;
+    let file_data = match &spec.data {
+        DataSource::File { path } => Some(Dataset::read(path)?),
+        DataSource::Demonstrator { .. } => None,
+    };
+
+    let jobs: Vec<(usize, u64)> = (0..variants.len()).flat_map(|v| seeds.iter().map(move |s| (v, *s))).collect();
+    let bar = if options.progress {
+        let b = ProgressBar::new(jobs.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template("{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b.set_message(spec.name.clone());
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let results: Vec<JobResult> = jobs
+        .par_iter()
+        .map(|(v, seed)| {
+            let (name, vspec) = &variants[*v];
+            let r = run_job(&registry, vspec, name, *seed, file_data.as_ref());
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+
+    let mut lines = Vec::new();
+    for r in &results {
+        lines.extend(r.metric_lines());
+        folder.write_text(&format!("models/{}/seed-{}.json", r.variant, r.seed), &r.model)?;
+        let data_file = format!("data/seed-{}.json", r.seed);
+        if !folder.path(&data_file).exists() || options.force {
+            folder.write_text(&data_file, &r.demonstrations.to_json_string())?;
+        }
+        if !r.rollouts.is_empty() {
+            let d = Dataset::new(
+                r.demonstrations.observation_space().clone(),
+                r.demonstrations.action_space().clone(),
+                r.rollouts.clone(),
+            )?;
+            folder.write_text(&format!("rollouts/{}/seed-{}.json", r.variant, r.seed), &d.to_json_string())?;
+        }
+    }
+    let metrics = folder.path("metrics.jsonl");
+    if metrics.exists() {
+        std::fs::remove_file(&metrics).map_err(|e| Error::io(&metrics, e))?;
+    }
+    folder.append_lines("metrics.jsonl", &lines)?;
+    let summaries: Vec<JobSummary> = results.iter().map(JobResult::summary).collect();
+    let variant_summaries: Vec<VariantSummary> = variants
+        .iter()
+        .map(|(name, _)| {
+            let js: Vec<&JobSummary> = summaries.iter().filter(|j| &j.variant == name).collect();
+            summarize(name, &js)
+        })
+        .collect();
+    let seconds = start.elapsed().as_secs_f64();
+    folder.write_json(
+        "summary.json",
+        &json!({"name": spec.name, "wall_seconds": seconds, "variants": variant_summaries, "jobs": summaries}),
+    )?;
+    folder.write_text("summary.md", &markdown(&spec.name, &variant_summaries, &summaries, seconds))?;
+    let plots = plot(folder.root())?;
+    Ok(RunReport {
+        folder: folder.root().to_path_buf(),
+        variants: variant_summaries,
+        jobs: summaries,
+        plots,
+        seconds,
+    })
+}
+
+/// Draws (or redraws) the plots of a run folder.
+pub fn plot(run: &Path) -> Result<Vec<PathBuf>> {
+    let folder = RunFolder::open(run)?;
+    let value: Value = serde_json::from_str(&read_text(&folder.path("spec.json"))?)
+        .map_err(|e| Error::json(folder.path("spec.json").display().to_string(), &e))?;
+    let kind = value["environment"]["type"].as_str().unwrap_or_default().to_string();
+    let mut files = pendulum_plots::loglik(&folder)?;
+    if kind == "pendulum" {
+        files.extend(pendulum_plots::pendulum(&folder)?);
+    }
+    Ok(files)
+}

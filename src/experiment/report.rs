@@ -1,0 +1,133 @@
+//! Aggregates of an experiment's jobs: per variant, the mean and spread over seeds.
+
+use serde::Serialize;
+
+use super::imitation::JobSummary;
+
+/// Mean, standard deviation, minimum and maximum of a set of numbers.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one value).
+    pub std: f64,
+    /// Minimum.
+    pub min: f64,
+    /// Maximum.
+    pub max: f64,
+}
+
+impl Spread {
+    /// The spread of `values` (NaN fields when empty).
+    pub fn of(values: &[f64]) -> Spread {
+        let n = values.len() as f64;
+        if values.is_empty() {
+            return Spread {
+                mean: f64::NAN,
+                std: f64::NAN,
+                min: f64::NAN,
+                max: f64::NAN,
+            };
+        }
+        let mean = values.iter().sum::<f64>() / n;
+        let var = if values.len() > 1 {
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        Spread {
+            mean,
+            std: var.sqrt(),
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// One variant's aggregate over seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantSummary {
+    /// Variant name.
+    pub variant: String,
+    /// Number of seeds.
+    pub seeds: usize,
+    /// Seeds whose log-likelihood reached a relative change below 1e-3 within 10 EM iterations.
+    pub converged_within_10: usize,
+    /// Seeds whose log-likelihood never decreased.
+    pub monotone: usize,
+    /// Success rate of the stochastic policy over seeds.
+    pub success_rate: Option<Spread>,
+    /// Success rate with mean actions over seeds.
+    pub success_rate_mean_action: Option<Spread>,
+    /// Average reward per step over seeds.
+    pub average_reward: Spread,
+    /// Final log-likelihood over seeds.
+    pub log_likelihood: Spread,
+    /// Seeds in which some option has less than 1 % posterior usage.
+    pub seeds_with_unused_option: usize,
+    /// Wall time of the variant's jobs (sum over seeds).
+    pub seconds: f64,
+}
+
+/// Aggregates the jobs of one variant.
+pub fn summarize(variant: &str, jobs: &[&JobSummary]) -> VariantSummary {
+    let rates: Vec<f64> = jobs.iter().filter_map(|j| j.evaluation.success_rate).collect();
+    let rates_mean: Vec<f64> = jobs.iter().filter_map(|j| j.evaluation.success_rate_mean_action).collect();
+    VariantSummary {
+        variant: variant.to_string(),
+        seeds: jobs.len(),
+        converged_within_10: jobs.iter().filter(|j| j.converged_at.is_some_and(|i| i <= 10)).count(),
+        monotone: jobs.iter().filter(|j| j.monotone).count(),
+        success_rate: (!rates.is_empty()).then(|| Spread::of(&rates)),
+        success_rate_mean_action: (!rates_mean.is_empty()).then(|| Spread::of(&rates_mean)),
+        average_reward: Spread::of(&jobs.iter().map(|j| j.evaluation.average_reward).collect::<Vec<_>>()),
+        log_likelihood: Spread::of(&jobs.iter().map(|j| j.log_likelihood).collect::<Vec<_>>()),
+        seeds_with_unused_option: jobs.iter().filter(|j| j.posterior_usage.iter().any(|u| *u < 0.01)).count(),
+        seconds: jobs.iter().map(|j| j.seconds).sum(),
+    }
+}
+
+fn pct(s: &Option<Spread>) -> String {
+    match s {
+        Some(s) => format!("{:.1} ± {:.1} % ({:.0}–{:.0})", 100.0 * s.mean, 100.0 * s.std, 100.0 * s.min, 100.0 * s.max),
+        None => "–".into(),
+    }
+}
+
+/// A Markdown table of the variants, and the per-seed details.
+pub fn markdown(name: &str, variants: &[VariantSummary], jobs: &[JobSummary], wall: f64) -> String {
+    let mut s = format!("# {name}\n\nWall time: {wall:.1} s\n\n");
+    s.push_str("| variant | seeds | converged ≤ 10 it. | monotone | success (sampled) | success (mean action) | reward / step | unused option |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|\n");
+    for v in variants {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {:.3} ± {:.3} | {} |\n",
+            v.variant,
+            v.seeds,
+            v.converged_within_10,
+            v.monotone,
+            pct(&v.success_rate),
+            pct(&v.success_rate_mean_action),
+            v.average_reward.mean,
+            v.average_reward.std,
+            v.seeds_with_unused_option
+        ));
+    }
+    s.push_str("\n## Per seed\n\n| variant | seed | EM it. | rel.change < 1e-3 at | log-likelihood | posterior usage | rollout usage | success | success (mean) |\n|---|---|---|---|---|---|---|---|---|\n");
+    let fmt = |v: &[f64]| v.iter().map(|u| format!("{u:.2}")).collect::<Vec<_>>().join(" ");
+    for j in jobs {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {:.2} | {} | {} | {} | {} |\n",
+            j.variant,
+            j.seed,
+            j.em_iterations,
+            j.converged_at.map_or("–".into(), |i| i.to_string()),
+            j.log_likelihood,
+            fmt(&j.posterior_usage),
+            fmt(&j.evaluation.option_usage),
+            j.evaluation.success_rate.map_or("–".into(), |r| format!("{:.2}", r)),
+            j.evaluation.success_rate_mean_action.map_or("–".into(), |r| format!("{:.2}", r)),
+        ));
+    }
+    s
+}

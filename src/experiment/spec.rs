@@ -1,0 +1,240 @@
+//! The experiment spec: an environment, a data source, a model, seeds, an optional sweep over one
+//! setting, and the evaluation. `optinf run SPEC` runs it into a new run folder.
+//!
+//! ```json
+//! {
+//!   "name": "pendulum-imitation",
+//!   "environment": {"type": "pendulum"},
+//!   "data": {"type": "demonstrator", "episodes": 5},
+//!   "model": { "options": 3, "...": "a model spec" },
+//!   "seeds": 10,
+//!   "sweep": {"name": "options", "path": "/model/options", "values": [3, 1, 2, 4]},
+//!   "evaluation": {"rollouts": 100, "success": {"type": "pendulum_upright", "threshold": 0.3, "last_steps": 10}},
+//!   "quick": {"seeds": 2, "evaluation": {"rollouts": 10}}
+//! }
+//! ```
+//!
+//! `quick` is a JSON merge patch (RFC 7386) applied by `optinf run --quick`: the variant the tests
+//! run.
+
+use std::path::PathBuf;
+
+use optinf_framework::error::{Error, Result, SpecError};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// An experiment.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// Name (the run folder is named after it).
+    pub name: String,
+    /// What the experiment reproduces.
+    #[serde(default)]
+    pub description: String,
+    /// The environment, `{"type": kind, ...}`.
+    pub environment: Value,
+    /// Where the demonstrations come from.
+    pub data: DataSource,
+    /// The model spec.
+    pub model: Value,
+    /// The seeds: a count (seeds 0..n) or a list.
+    #[serde(default = "default_seeds")]
+    pub seeds: Seeds,
+    /// An optional sweep over one setting.
+    #[serde(default)]
+    pub sweep: Option<Sweep>,
+    /// How the fitted models are evaluated.
+    #[serde(default)]
+    pub evaluation: Evaluation,
+    /// The quick variant's merge patch (applied by `--quick`).
+    #[serde(default)]
+    pub quick: Option<Value>,
+    /// Plugin libraries to load.
+    #[serde(default)]
+    pub plugins: Vec<PathBuf>,
+}
+
+fn default_seeds() -> Seeds {
+    Seeds::Count(1)
+}
+
+/// The seeds of an experiment.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Seeds {
+    /// Seeds `0..n`.
+    Count(u64),
+    /// These seeds.
+    List(Vec<u64>),
+}
+
+impl Seeds {
+    /// The seeds.
+    pub fn list(&self) -> Vec<u64> {
+        match self {
+            Seeds::Count(n) => (0..*n).collect(),
+            Seeds::List(v) => v.clone(),
+        }
+    }
+}
+
+/// Where demonstrations come from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum DataSource {
+    /// The environment's demonstration policy, `episodes` episodes per seed.
+    Demonstrator {
+        /// Episodes per seed.
+        episodes: usize,
+        /// The demonstrator's settings (its defaults when absent).
+        #[serde(default)]
+        settings: Value,
+    },
+    /// A demonstrations file (the same data for every seed).
+    File {
+        /// The file.
+        path: PathBuf,
+    },
+}
+
+/// A sweep over one setting of the experiment spec.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    /// The setting's short name, used in variant names (`options=3`).
+    pub name: String,
+    /// A JSON pointer into the experiment spec, e.g. `/model/options`.
+    pub path: String,
+    /// The values; the first is the main variant.
+    pub values: Vec<Value>,
+}
+
+/// How fitted models are evaluated.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Evaluation {
+    /// Rollouts of the stochastic hierarchical policy per seed (and as many with mean actions).
+    #[serde(default = "default_rollouts")]
+    pub rollouts: usize,
+    /// The success criterion of an episode.
+    #[serde(default)]
+    pub success: Option<Success>,
+}
+
+fn default_rollouts() -> usize {
+    100
+}
+
+impl Default for Evaluation {
+    fn default() -> Self {
+        Evaluation {
+            rollouts: default_rollouts(),
+            success: None,
+        }
+    }
+}
+
+/// The success criterion of one episode.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Success {
+    /// The pendulum swings up and holds: |wrap(θ)| < `threshold` at each of the last `last_steps`
+    /// steps (reaching upright once is not success: a policy that spins the pendulum over the top
+    /// would pass that).
+    PendulumUpright {
+        /// Largest |wrap(θ)| counted as upright (rad).
+        #[serde(default = "default_threshold")]
+        threshold: f64,
+        /// Number of final steps that must all be upright.
+        #[serde(default = "default_last_steps")]
+        last_steps: usize,
+    },
+    /// The episode ends in a terminal state (a grid world's goal).
+    Terminated,
+}
+
+fn default_threshold() -> f64 {
+    0.3
+}
+
+fn default_last_steps() -> usize {
+    10
+}
+
+/// RFC 7386 JSON merge patch: objects merge recursively, `null` deletes, anything else replaces.
+/// (Ten lines; not worth a dependency.)
+pub fn merge_patch(target: &mut Value, patch: &Value) {
+    match patch {
+        Value::Object(p) => {
+            if !target.is_object() {
+                *target = Value::Object(Default::default());
+            }
+            if let Value::Object(t) = target {
+                for (k, v) in p {
+                    if v.is_null() {
+                        t.remove(k);
+                    } else {
+                        merge_patch(t.entry(k.clone()).or_insert(Value::Null), v);
+                    }
+                }
+            }
+        }
+        other => *target = other.clone(),
+    }
+}
+
+/// Sets the value at a JSON pointer, creating nothing: the parent must exist.
+pub fn set_pointer(target: &mut Value, pointer: &str, value: Value) -> Result<()> {
+    let slot = target.pointer_mut(pointer).ok_or_else(|| -> Error {
+        SpecError::invalid(
+            "sweep.path",
+            format!("`{pointer}` does not name a setting of the experiment spec (write it as a JSON pointer such as /model/options, and give the setting a value in the spec)"),
+        )
+        .into()
+    })?;
+    *slot = value;
+    Ok(())
+}
+
+impl ExperimentSpec {
+    /// Checks the settings before any work starts.
+    pub fn validate(&self) -> Result<()> {
+        if self.name.is_empty() || self.name.contains(['/', '\\']) {
+            return Err(SpecError::invalid("name", "give a non-empty name without path separators").into());
+        }
+        if self.seeds.list().is_empty() {
+            return Err(SpecError::invalid("seeds", "no seeds: give a count ≥ 1 or a non-empty list").into());
+        }
+        if let DataSource::Demonstrator { episodes: 0, .. } = self.data {
+            return Err(SpecError::invalid("data.episodes", "0 episodes: record at least one").into());
+        }
+        if let Some(s) = &self.sweep {
+            if s.values.is_empty() {
+                return Err(SpecError::invalid("sweep.values", "an empty sweep: give at least one value").into());
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn merge_patch_follows_rfc_7386() {
+        let mut t = json!({"a": 1, "b": {"c": 2, "d": 3}, "e": [1]});
+        merge_patch(&mut t, &json!({"a": null, "b": {"c": 5}, "e": [2, 3], "f": {"g": 1}}));
+        assert_eq!(t, json!({"b": {"c": 5, "d": 3}, "e": [2, 3], "f": {"g": 1}}));
+    }
+
+    #[test]
+    fn pointer_must_exist() {
+        let mut t = json!({"model": {"options": 3}});
+        set_pointer(&mut t, "/model/options", json!(4)).unwrap();
+        assert_eq!(t["model"]["options"], 4);
+        assert!(set_pointer(&mut t, "/model/optoins", json!(4)).is_err());
+    }
+}
