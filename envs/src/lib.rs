@@ -1,13 +1,52 @@
 //! # optinf-envs
 //!
-//! Environments of the paper's experiments (filled by issue 4): the under-powered pendulum
-//! swing-up (Sect. 5.1), grid worlds read from text maps (Sect. 5.2.1) and their demonstration
-//! policies. [`register`] adds them to a registry, exactly as a plugin would.
+//! The environments of the paper's experiments and their demonstration policies:
+//!
+//! | kind | what | module |
+//! |---|---|---|
+//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, ALGORITHMS §7.1) | [`pendulum`] |
+//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (ALGORITHMS §7.2) | [`grid`] |
+//! | `grid` | a grid world on any text map | [`grid`] |
+//!
+//! [`demos`] holds the demonstration policies and [`demos::record`], which turns their episodes
+//! into a data set; [`grid::value_iteration`] solves a grid world's known model. [`register`]
+//! adds the kinds to a registry, exactly as a plugin would.
+//!
+//! ```
+//! use optinf_envs::{demos, pendulum::Pendulum};
+//! let mut env = Pendulum::default();
+//! let mut demo = demos::demonstrator_for(&env, &serde_json::Value::Null).unwrap();
+//! let data = demos::record(&mut env, demo.as_mut(), 2, 7).unwrap();
+//! assert_eq!(data.len(), 2);
+//! assert_eq!(data.trajectories()[0].len(), 100);
+//! ```
 
-use optinf_framework::registry::Registry;
+pub mod demos;
+pub mod grid;
+pub mod pendulum;
 
-/// Registers this crate's environments.
+use optinf_framework::registry::{Origin, Registry};
+
+pub use demos::{Demonstrator, demonstrator, demonstrator_for, record};
+pub use grid::{GridMap, GridWorld, MapError};
+pub use pendulum::{Pendulum, PendulumSettings};
+
+/// Registers this crate's environments: `pendulum`, `grid`, `two_rooms`, `corridors`,
+/// `obstacles`.
 pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
-    let _ = registry;
+    let mut r = registry.registrar(Origin::built_in("optinf-envs"));
+    r.environment(
+        pendulum::KIND,
+        "under-powered pendulum swing-up: 10 kg, 0.5 m, 30 Nm cap, 100 steps at 33 Hz (paper Sect. 5.1)",
+        Pendulum::build,
+    )?;
+    r.environment(
+        grid::GRID_KIND,
+        "grid world on a text map: {\"map\": \"file.txt\"} or {\"map_text\": \"...\"} (paper Sect. 5.2.1 rules)",
+        GridWorld::factory(grid::GRID_KIND),
+    )?;
+    for (kind, summary, _) in grid::NAMED_MAPS {
+        r.environment(kind, summary, GridWorld::factory(kind))?;
+    }
     Ok(())
 }
