@@ -2,3 +2,7 @@
 //! built-in or plugin — must pass. Public, so that plugin authors run it from their own tests.
 //!
 //! (Filled by issue 3 for components and issue 4 for environments; issue 5 adds weighters.)
+
+pub mod environment;
+
+pub use environment::{EnvironmentCheck, EnvironmentReport, check_environment};
