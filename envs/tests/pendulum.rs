@@ -16,7 +16,7 @@ fn frictionless() -> Pendulum {
         steps: 10_000,
         ..PendulumSettings::default()
     })
-    .unwrap()
+    .expect("valid settings")
 }
 
 /// With zero torque and zero friction, energy E = ½ I θ̇² + m g l cos θ stays within the bound
@@ -180,10 +180,17 @@ fn holds_upright(data: &Dataset, i: usize) -> (bool, Option<usize>) {
     let mut angles: Vec<f64> = (1..t_len)
         .map(|t| {
             let row: Vec<f64> = states.row(t).iter().copied().collect();
-            state_of_observation(&row).unwrap().0
+            state_of_observation(&row)
+                .expect("a pendulum observation")
+                .0
         })
         .collect();
-    angles.push(state_of_observation(traj.final_state().unwrap()).unwrap().0);
+    let last = traj.final_state().expect("recorded final state");
+    angles.push(
+        state_of_observation(last)
+            .expect("a pendulum observation")
+            .0,
+    );
     // angles[k] is the angle after step k + 1.
     let holds = angles[angles.len() - 10..].iter().all(|a| a.abs() < 0.3);
     let first = angles.iter().position(|a| a.abs() < 0.3).map(|k| k + 1);
