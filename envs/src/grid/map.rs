@@ -306,7 +306,7 @@ impl GridMap {
     }
 
     /// The cell reached by moving from `cell` in `dir`: `cell` itself when the move would leave
-    /// the map or enter an obstacle.
+    /// the map or enter an obstacle (or when `cell` is not a cell of the map).
     pub fn neighbour(&self, cell: usize, dir: Direction) -> usize {
         let (r, c) = self.position(cell);
         let target = match dir {
@@ -317,7 +317,7 @@ impl GridMap {
             _ => None,
         };
         match target {
-            Some(t) if !self.blocked[t] => t,
+            Some(t) if !self.is_blocked(t) => t,
             _ => cell,
         }
     }

@@ -211,8 +211,8 @@ impl GridWorld {
     }
 }
 
-/// P(s' | s, a) on `map` (see [`GridWorld::transition`]); `cell` must be a valid index and
-/// `action < 4`.
+/// P(s' | s, a) on `map` (see [`GridWorld::transition`]); empty for `action ≥ 4`. A `cell`
+/// outside the map stays where it is.
 pub fn transition(
     map: &GridMap,
     success_prob: f64,
@@ -224,9 +224,10 @@ pub fn transition(
         Some(e) => e.1 += p,
         None => out.push((c, p)),
     };
-    if let Some(d) = Direction::from_action(action) {
-        add(map.neighbour(cell, d), success_prob);
-    }
+    let Some(d) = Direction::from_action(action) else {
+        return Vec::new();
+    };
+    add(map.neighbour(cell, d), success_prob);
     let slip = (1.0 - success_prob) / SLIP_DIRECTIONS.len() as f64;
     for d in SLIP_DIRECTIONS {
         add(map.neighbour(cell, d), slip);
