@@ -19,5 +19,5 @@ pub fn registry() -> optinf_framework::Result<Registry> {
     Ok(registry)
 }
 
-pub mod plots;
 pub mod experiment;
+pub mod plots;

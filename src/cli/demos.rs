@@ -8,7 +8,15 @@ use serde_json::Value;
 
 use super::overwrite;
 
-pub fn run(env_kind: &str, env_params: Option<&str>, settings: Option<&str>, episodes: usize, seed: u64, out: &Path, force: bool) -> Result<(), Error> {
+pub fn run(
+    env_kind: &str,
+    env_params: Option<&str>,
+    settings: Option<&str>,
+    episodes: usize,
+    seed: u64,
+    out: &Path,
+    force: bool,
+) -> Result<(), Error> {
     super::check_output(out, force)?;
     let parse = |text: Option<&str>, place: &str| -> Result<Value, Error> {
         match text {
@@ -29,7 +37,12 @@ pub fn run(env_kind: &str, env_params: Option<&str>, settings: Option<&str>, epi
     let mut demo = optinf_envs::demonstrator(env_kind, &env_params, &settings)?;
     let data = optinf_envs::record(env.as_mut(), demo.as_mut(), episodes, seed)?;
     data.write(out, overwrite(force))?;
-    let mean: f64 = data.trajectories().iter().map(|t| t.total_reward()).sum::<f64>() / data.len() as f64;
+    let mean: f64 = data
+        .trajectories()
+        .iter()
+        .map(|t| t.total_reward())
+        .sum::<f64>()
+        / data.len() as f64;
     eprintln!(
         "{} episodes of `{}` ({} steps, average return {mean:.2}) written to {}",
         data.len(),

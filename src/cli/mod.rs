@@ -135,7 +135,12 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             force,
         } => score::run(&model, &data, posteriors.as_deref(), segment, force),
         Command::List => list::run(),
-        Command::Run { spec, quick, out, force } => run::run(&spec, quick, out, force),
+        Command::Run {
+            spec,
+            quick,
+            out,
+            force,
+        } => run::run(&spec, quick, out, force),
         Command::Plot { run } => run::redraw(&run),
         Command::Demos {
             env,
@@ -145,7 +150,15 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             seed,
             out,
             force,
-        } => demos::run(&env, env_params.as_deref(), settings.as_deref(), episodes, seed, &out, force),
+        } => demos::run(
+            &env,
+            env_params.as_deref(),
+            settings.as_deref(),
+            episodes,
+            seed,
+            &out,
+            force,
+        ),
     }
 }
 

@@ -1,12 +1,12 @@
 //! Evaluation of a fitted model: rollouts of the hierarchical policy in the environment, scored
 //! by the experiment's success criterion.
 
+use optinf_framework::OptionModel;
 use optinf_framework::data::Trajectory;
 use optinf_framework::env::Environment;
 use optinf_framework::error::Result;
 use optinf_framework::policy::ActionMode;
 use optinf_framework::rng::seeded;
-use optinf_framework::OptionModel;
 use serde::Serialize;
 
 use super::spec::Success;
@@ -19,7 +19,10 @@ pub const MEAN_EVALUATION_BASE: u64 = 3 << 32;
 /// Whether one episode succeeded.
 pub fn succeeded(success: &Success, trajectory: &Trajectory) -> bool {
     match success {
-        Success::PendulumUpright { threshold, last_steps } => {
+        Success::PendulumUpright {
+            threshold,
+            last_steps,
+        } => {
             let states = trajectory.states();
             let t = trajectory.len();
             if t < *last_steps || states.ncols() != 3 {

@@ -34,7 +34,12 @@ pub fn timestamp() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = if m <= 2 { y + 1 } else { y };
-    format!("{y:04}{m:02}{d:02}-{:02}{:02}{:02}", rem / 3600, (rem % 3600) / 60, rem % 60)
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem % 3600) / 60,
+        rem % 60
+    )
 }
 
 impl RunFolder {
@@ -42,10 +47,14 @@ impl RunFolder {
     /// files are replaced as they are written.
     pub fn create(path: &Path, force: bool) -> Result<Self> {
         if path.exists() && !force {
-            return Err(Error::AlreadyExists { path: path.to_path_buf() });
+            return Err(Error::AlreadyExists {
+                path: path.to_path_buf(),
+            });
         }
         fs::create_dir_all(path).map_err(|e| Error::io(path, e))?;
-        Ok(RunFolder { root: path.to_path_buf() })
+        Ok(RunFolder {
+            root: path.to_path_buf(),
+        })
     }
 
     /// Opens an existing run folder (for `optinf plot`).
@@ -56,7 +65,9 @@ impl RunFolder {
                 "not a run folder (it has no spec.json); give a folder written by `optinf run`",
             ));
         }
-        Ok(RunFolder { root: path.to_path_buf() })
+        Ok(RunFolder {
+            root: path.to_path_buf(),
+        })
     }
 
     /// A fresh folder `base/name-timestamp` (with `-2`, `-3`, … if that exists).
@@ -109,7 +120,9 @@ impl RunFolder {
             buf.push_str(&l.to_string());
             buf.push('\n');
         }
-        f.write_all(buf.as_bytes()).and_then(|_| f.sync_data()).map_err(|e| Error::io(&p, e))
+        f.write_all(buf.as_bytes())
+            .and_then(|_| f.sync_data())
+            .map_err(|e| Error::io(&p, e))
     }
 }
 
@@ -130,7 +143,10 @@ mod tests {
         let _ = fs::remove_dir_all(&dir);
         let f = RunFolder::create(&dir, false).unwrap();
         f.write_text("a.txt", "x").unwrap();
-        assert!(matches!(RunFolder::create(&dir, false), Err(Error::AlreadyExists { .. })));
+        assert!(matches!(
+            RunFolder::create(&dir, false),
+            Err(Error::AlreadyExists { .. })
+        ));
         assert!(RunFolder::create(&dir, true).is_ok());
         let g = RunFolder::fresh(&dir, "exp").unwrap();
         let h = RunFolder::fresh(&dir, "exp").unwrap();

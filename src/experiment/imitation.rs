@@ -64,7 +64,9 @@ impl JobResult {
     /// The summary of this job.
     pub fn summary(&self) -> JobSummary {
         let lls: Vec<f64> = self.history.iter().map(|r| r.log_likelihood).collect();
-        let monotone = lls.windows(2).all(|w| w[1] >= w[0] - 1e-9 * w[0].abs().max(1.0));
+        let monotone = lls
+            .windows(2)
+            .all(|w| w[1] >= w[0] - 1e-9 * w[0].abs().max(1.0));
         let converged_at = self
             .history
             .iter()
@@ -77,7 +79,11 @@ impl JobResult {
             converged_at,
             monotone,
             log_likelihood: lls.last().copied().unwrap_or(f64::NAN),
-            posterior_usage: self.history.last().map(|r| r.option_usage.clone()).unwrap_or_default(),
+            posterior_usage: self
+                .history
+                .last()
+                .map(|r| r.option_usage.clone())
+                .unwrap_or_default(),
             evaluation: self.evaluation.clone(),
             seconds: self.seconds,
         }
@@ -112,7 +118,10 @@ impl JobResult {
 }
 
 /// Builds the experiment's environment.
-pub fn build_environment(registry: &Registry, spec: &Value) -> Result<Box<dyn optinf_framework::Environment>> {
+pub fn build_environment(
+    registry: &Registry,
+    spec: &Value,
+) -> Result<Box<dyn optinf_framework::Environment>> {
     let (kind, params) = split_kind(spec, "environment", registry.environments(), None)?;
     registry.build_environment(
         &kind,
@@ -125,24 +134,36 @@ pub fn build_environment(registry: &Registry, spec: &Value) -> Result<Box<dyn op
 
 /// Runs one (variant, seed) job of an imitation experiment whose spec (with the variant's
 /// setting applied) is `spec`.
-pub fn run_job(registry: &Registry, spec: &ExperimentSpec, variant: &str, seed: u64, file_data: Option<&Dataset>) -> Result<JobResult> {
+pub fn run_job(
+    registry: &Registry,
+    spec: &ExperimentSpec,
+    variant: &str,
+    seed: u64,
+    file_data: Option<&Dataset>,
+) -> Result<JobResult> {
     let start = Instant::now();
     let mut env = build_environment(registry, &spec.environment)?;
     let demonstrations = match (&spec.data, file_data) {
         (_, Some(d)) => d.clone(),
         (DataSource::Demonstrator { episodes, settings }, None) => {
-            let (kind, params) = split_kind(&spec.environment, "environment", registry.environments(), None)?;
+            let (kind, params) = split_kind(
+                &spec.environment,
+                "environment",
+                registry.environments(),
+                None,
+            )?;
             let mut demo = optinf_envs::demonstrator(&kind, &params, settings)?;
             optinf_envs::record(env.as_mut(), demo.as_mut(), *episodes, seed)?
         }
         (DataSource::File { path }, None) => Dataset::read(path)?,
     };
-    let model_spec: ModelSpec = serde_json::from_value(spec.model.clone()).map_err(|e| Error::Json {
-        place: "experiment model".into(),
-        line: 0,
-        column: 0,
-        message: e.to_string(),
-    })?;
+    let model_spec: ModelSpec =
+        serde_json::from_value(spec.model.clone()).map_err(|e| Error::Json {
+            place: "experiment model".into(),
+            line: 0,
+            column: 0,
+            message: e.to_string(),
+        })?;
     let mut model = OptionModel::for_data(&model_spec, registry, &demonstrations)?;
     initialize(&mut model, Some(&demonstrations), &model_spec.init, seed)?;
     let mut history = Vec::new();
@@ -150,7 +171,13 @@ pub fn run_job(registry: &Registry, spec: &ExperimentSpec, variant: &str, seed: 
         history.push(r.clone());
         Ok(())
     };
-    let outcome = run_em(&mut model, &demonstrations, None, &model_spec.em, &mut observer)?;
+    let outcome = run_em(
+        &mut model,
+        &demonstrations,
+        None,
+        &model_spec.em,
+        &mut observer,
+    )?;
     model.set_fitted(json!({
         "experiment": spec.name,
         "variant": variant,

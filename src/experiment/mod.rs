@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use optinf_framework::Dataset;
 use optinf_framework::error::{Error, Result};
 use optinf_framework::io::read_text;
-use optinf_framework::Dataset;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
@@ -60,7 +60,11 @@ pub fn read_spec(path: &Path, quick: bool) -> Result<(ExperimentSpec, Value)> {
     if quick {
         if let Some(patch) = value.get("quick").cloned() {
             merge_patch(&mut value, &patch);
-            if let Some(name) = value.get("name").and_then(Value::as_str).map(|n| format!("{n}-quick")) {
+            if let Some(name) = value
+                .get("name")
+                .and_then(Value::as_str)
+                .map(|n| format!("{n}-quick"))
+            {
                 value["name"] = json!(name);
             }
         }
@@ -73,7 +77,11 @@ fn parse_spec(value: &Value, place: &str) -> Result<ExperimentSpec> {
     let spec: ExperimentSpec = serde_path_to_error::deserialize(value.clone()).map_err(|e| {
         let path = e.path().to_string();
         Error::Json {
-            place: if path == "." { place.to_string() } else { format!("{place}: field `{path}`") },
+            place: if path == "." {
+                place.to_string()
+            } else {
+                format!("{place}: field `{path}`")
+            },
             line: 0,
             column: 0,
             message: e.into_inner().to_string(),
@@ -110,13 +118,19 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
     // Check every variant's model and environment before any work starts.
     for (name, v) in &variants {
         let env = imitation::build_environment(&registry, &v.environment)?;
-        let model_spec: optinf_framework::ModelSpec = serde_json::from_value(v.model.clone()).map_err(|e| Error::Json {
-            place: format!("variant {name}: model"),
-            line: 0,
-            column: 0,
-            message: e.to_string(),
-        })?;
-        optinf_framework::OptionModel::build(&model_spec, &registry, Some(&env.observation_space()), Some(&env.action_space()))?;
+        let model_spec: optinf_framework::ModelSpec = serde_json::from_value(v.model.clone())
+            .map_err(|e| Error::Json {
+                place: format!("variant {name}: model"),
+                line: 0,
+                column: 0,
+                message: e.to_string(),
+            })?;
+        optinf_framework::OptionModel::build(
+            &model_spec,
+            &registry,
+            Some(&env.observation_space()),
+            Some(&env.action_space()),
+        )?;
     }
     let folder = match &options.out {
         Some(p) => RunFolder::create(p, options.force)?,
@@ -128,12 +142,16 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
         DataSource::Demonstrator { .. } => None,
     };
 
-    let jobs: Vec<(usize, u64)> = (0..variants.len()).flat_map(|v| seeds.iter().map(move |s| (v, *s))).collect();
+    let jobs: Vec<(usize, u64)> = (0..variants.len())
+        .flat_map(|v| seeds.iter().map(move |s| (v, *s)))
+        .collect();
     let bar = if options.progress {
         let b = ProgressBar::new(jobs.len() as u64);
         b.set_style(
-            ProgressStyle::with_template("{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            ProgressStyle::with_template(
+                "{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
         b.set_message(spec.name.clone());
         b
@@ -154,7 +172,10 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
     let mut lines = Vec::new();
     for r in &results {
         lines.extend(r.metric_lines());
-        folder.write_text(&format!("models/{}/seed-{}.json", r.variant, r.seed), &r.model)?;
+        folder.write_text(
+            &format!("models/{}/seed-{}.json", r.variant, r.seed),
+            &r.model,
+        )?;
         let data_file = format!("data/seed-{}.json", r.seed);
         if !folder.path(&data_file).exists() || options.force {
             folder.write_text(&data_file, &r.demonstrations.to_json_string())?;
@@ -165,7 +186,10 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
                 r.demonstrations.action_space().clone(),
                 r.rollouts.clone(),
             )?;
-            folder.write_text(&format!("rollouts/{}/seed-{}.json", r.variant, r.seed), &d.to_json_string())?;
+            folder.write_text(
+                &format!("rollouts/{}/seed-{}.json", r.variant, r.seed),
+                &d.to_json_string(),
+            )?;
         }
     }
     let metrics = folder.path("metrics.jsonl");
@@ -186,7 +210,10 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
         "summary.json",
         &json!({"name": spec.name, "wall_seconds": seconds, "variants": variant_summaries, "jobs": summaries}),
     )?;
-    folder.write_text("summary.md", &markdown(&spec.name, &variant_summaries, &summaries, seconds))?;
+    folder.write_text(
+        "summary.md",
+        &markdown(&spec.name, &variant_summaries, &summaries, seconds),
+    )?;
     let plots = plot(folder.root())?;
     Ok(RunReport {
         folder: folder.root().to_path_buf(),
@@ -202,7 +229,10 @@ pub fn plot(run: &Path) -> Result<Vec<PathBuf>> {
     let folder = RunFolder::open(run)?;
     let value: Value = serde_json::from_str(&read_text(&folder.path("spec.json"))?)
         .map_err(|e| Error::json(folder.path("spec.json").display().to_string(), &e))?;
-    let kind = value["environment"]["type"].as_str().unwrap_or_default().to_string();
+    let kind = value["environment"]["type"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
     let mut files = pendulum_plots::loglik(&folder)?;
     if kind == "pendulum" {
         files.extend(pendulum_plots::pendulum(&folder)?);

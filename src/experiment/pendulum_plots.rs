@@ -23,7 +23,8 @@ fn histories(folder: &RunFolder) -> Result<BTreeMap<String, BTreeMap<u64, Vec<(f
     let text = read_text(&path)?;
     let mut out: BTreeMap<String, BTreeMap<u64, Vec<(f64, f64)>>> = BTreeMap::new();
     for (i, line) in text.lines().enumerate() {
-        let v: Value = serde_json::from_str(line).map_err(|e| Error::json(format!("{}: line {}", path.display(), i + 1), &e))?;
+        let v: Value = serde_json::from_str(line)
+            .map_err(|e| Error::json(format!("{}: line {}", path.display(), i + 1), &e))?;
         if v["event"] == "em_iteration" {
             let (Some(variant), Some(seed), Some(it), Some(ll)) = (
                 v["variant"].as_str(),
@@ -33,7 +34,11 @@ fn histories(folder: &RunFolder) -> Result<BTreeMap<String, BTreeMap<u64, Vec<(f
             ) else {
                 continue;
             };
-            out.entry(variant.to_string()).or_default().entry(seed).or_default().push((it, ll));
+            out.entry(variant.to_string())
+                .or_default()
+                .entry(seed)
+                .or_default()
+                .push((it, ll));
         }
     }
     Ok(out)
@@ -48,7 +53,11 @@ pub fn loglik(folder: &RunFolder) -> Result<Vec<PathBuf>> {
             .iter()
             .enumerate()
             .map(|(i, (seed, pts))| Series {
-                label: if seeds.len() <= 10 { format!("seed {seed}") } else { String::new() },
+                label: if seeds.len() <= 10 {
+                    format!("seed {seed}")
+                } else {
+                    String::new()
+                },
                 points: pts.clone(),
                 color: palette(i),
                 markers: false,
@@ -65,7 +74,12 @@ pub fn loglik(folder: &RunFolder) -> Result<Vec<PathBuf>> {
             cells: Vec::new(),
             series,
         };
-        files.extend(draw(&folder.path(&format!("plots/loglik-{variant}")), &[panel], (720, 480), Overwrite::Replace)?);
+        files.extend(draw(
+            &folder.path(&format!("plots/loglik-{variant}")),
+            &[panel],
+            (720, 480),
+            Overwrite::Replace,
+        )?);
     }
     Ok(files)
 }
@@ -77,7 +91,11 @@ fn theta_omega(row: &[f64]) -> (f64, f64) {
 fn points(data: &Dataset) -> Vec<(f64, f64)> {
     data.trajectories()
         .iter()
-        .flat_map(|t| (0..t.len()).map(move |i| theta_omega(&[t.states()[(i, 0)], t.states()[(i, 1)], t.states()[(i, 2)]])))
+        .flat_map(|t| {
+            (0..t.len()).map(move |i| {
+                theta_omega(&[t.states()[(i, 0)], t.states()[(i, 1)], t.states()[(i, 2)]])
+            })
+        })
         .collect()
 }
 
@@ -92,17 +110,27 @@ fn ramp(p: f64) -> RGBColor {
 pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     let summary: Value = serde_json::from_str(&read_text(&folder.path("summary.json"))?)
         .map_err(|e| Error::json("summary.json", &e))?;
-    let variant = summary["variants"][0]["variant"].as_str().unwrap_or("main").to_string();
+    let variant = summary["variants"][0]["variant"]
+        .as_str()
+        .unwrap_or("main")
+        .to_string();
     let seed = summary["jobs"]
         .as_array()
         .and_then(|j| j.iter().find(|j| j["variant"] == variant.as_str()))
         .and_then(|j| j["seed"].as_u64())
         .unwrap_or(0);
     let registry = crate::registry()?;
-    let model = OptionModel::load(folder.path(&format!("models/{variant}/seed-{seed}.json")), &registry)?;
+    let model = OptionModel::load(
+        folder.path(&format!("models/{variant}/seed-{seed}.json")),
+        &registry,
+    )?;
     let demos = Dataset::read(folder.path(&format!("data/seed-{seed}.json")))?;
     let rollouts_path = folder.path(&format!("rollouts/{variant}/seed-{seed}.json"));
-    let rollouts = if rollouts_path.exists() { Some(Dataset::read(&rollouts_path)?) } else { None };
+    let rollouts = if rollouts_path.exists() {
+        Some(Dataset::read(&rollouts_path)?)
+    } else {
+        None
+    };
     let k = model.options();
 
     let demo_pts = points(&demos);
@@ -132,7 +160,12 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     let log_eta = act.component.log_probs(features.get(act.node))?;
     let cell = |r: usize| {
         let (i, j) = (r / ny, r % ny);
-        (x0 + i as f64 * dx, x0 + (i + 1) as f64 * dx, y0 + j as f64 * dy, y0 + (j + 1) as f64 * dy)
+        (
+            x0 + i as f64 * dx,
+            x0 + (i + 1) as f64 * dx,
+            y0 + j as f64 * dy,
+            y0 + (j + 1) as f64 * dy,
+        )
     };
     let frame = |title: String| Frame {
         title,
@@ -143,7 +176,13 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     };
     let mut policy_cells = Vec::with_capacity(nx * ny);
     for r in 0..nx * ny {
-        let best = (0..k).fold(0, |b, o| if log_eta[(r, o)] > log_eta[(r, b)] { o } else { b });
+        let best = (0..k).fold(0, |b, o| {
+            if log_eta[(r, o)] > log_eta[(r, b)] {
+                o
+            } else {
+                b
+            }
+        });
         let (a, b, c, d) = cell(r);
         policy_cells.push((a, b, c, d, light(palette(best), 0.55)));
     }
@@ -191,17 +230,27 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
             })
             .collect();
         panels.push(Panel {
-            frame: frame(format!("termination of option {} (white 0 → blue 1)", o + 1)),
+            frame: frame(format!(
+                "termination of option {} (white 0 → blue 1)",
+                o + 1
+            )),
             cells,
             series: Vec::new(),
         });
     }
-    files.extend(draw(&folder.path("plots/terminations"), &panels, (480, 420), Overwrite::Replace)?);
+    files.extend(draw(
+        &folder.path("plots/terminations"),
+        &panels,
+        (480, 420),
+        Overwrite::Replace,
+    )?);
 
     if let Some(r) = rollouts.as_ref().and_then(|d| d.trajectories().first()) {
         if let Some(lat) = r.latent() {
             let angle: Vec<f64> = (0..r.len())
-                .map(|i| theta_omega(&[r.states()[(i, 0)], r.states()[(i, 1)], r.states()[(i, 2)]]).0)
+                .map(|i| {
+                    theta_omega(&[r.states()[(i, 0)], r.states()[(i, 1)], r.states()[(i, 2)]]).0
+                })
                 .collect();
             let mut series: Vec<Series> = (1..r.len())
                 .map(|i| Series {
@@ -223,7 +272,9 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
                 &folder.path("plots/rollout"),
                 &[Panel {
                     frame: Frame {
-                        title: format!("one rollout coloured by the active option ({variant}, seed {seed})"),
+                        title: format!(
+                            "one rollout coloured by the active option ({variant}, seed {seed})"
+                        ),
                         x_label: "control step".into(),
                         y_label: "θ (rad, 0 = upright)".into(),
                         x: (0.0, r.len() as f64),

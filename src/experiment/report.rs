@@ -71,25 +71,48 @@ pub struct VariantSummary {
 
 /// Aggregates the jobs of one variant.
 pub fn summarize(variant: &str, jobs: &[&JobSummary]) -> VariantSummary {
-    let rates: Vec<f64> = jobs.iter().filter_map(|j| j.evaluation.success_rate).collect();
-    let rates_mean: Vec<f64> = jobs.iter().filter_map(|j| j.evaluation.success_rate_mean_action).collect();
+    let rates: Vec<f64> = jobs
+        .iter()
+        .filter_map(|j| j.evaluation.success_rate)
+        .collect();
+    let rates_mean: Vec<f64> = jobs
+        .iter()
+        .filter_map(|j| j.evaluation.success_rate_mean_action)
+        .collect();
     VariantSummary {
         variant: variant.to_string(),
         seeds: jobs.len(),
-        converged_within_10: jobs.iter().filter(|j| j.converged_at.is_some_and(|i| i <= 10)).count(),
+        converged_within_10: jobs
+            .iter()
+            .filter(|j| j.converged_at.is_some_and(|i| i <= 10))
+            .count(),
         monotone: jobs.iter().filter(|j| j.monotone).count(),
         success_rate: (!rates.is_empty()).then(|| Spread::of(&rates)),
         success_rate_mean_action: (!rates_mean.is_empty()).then(|| Spread::of(&rates_mean)),
-        average_reward: Spread::of(&jobs.iter().map(|j| j.evaluation.average_reward).collect::<Vec<_>>()),
+        average_reward: Spread::of(
+            &jobs
+                .iter()
+                .map(|j| j.evaluation.average_reward)
+                .collect::<Vec<_>>(),
+        ),
         log_likelihood: Spread::of(&jobs.iter().map(|j| j.log_likelihood).collect::<Vec<_>>()),
-        seeds_with_unused_option: jobs.iter().filter(|j| j.posterior_usage.iter().any(|u| *u < 0.01)).count(),
+        seeds_with_unused_option: jobs
+            .iter()
+            .filter(|j| j.posterior_usage.iter().any(|u| *u < 0.01))
+            .count(),
         seconds: jobs.iter().map(|j| j.seconds).sum(),
     }
 }
 
 fn pct(s: &Option<Spread>) -> String {
     match s {
-        Some(s) => format!("{:.1} ± {:.1} % ({:.0}–{:.0})", 100.0 * s.mean, 100.0 * s.std, 100.0 * s.min, 100.0 * s.max),
+        Some(s) => format!(
+            "{:.1} ± {:.1} % ({:.0}–{:.0})",
+            100.0 * s.mean,
+            100.0 * s.std,
+            100.0 * s.min,
+            100.0 * s.max
+        ),
         None => "–".into(),
     }
 }
@@ -114,7 +137,12 @@ pub fn markdown(name: &str, variants: &[VariantSummary], jobs: &[JobSummary], wa
         ));
     }
     s.push_str("\n## Per seed\n\n| variant | seed | EM it. | rel.change < 1e-3 at | log-likelihood | posterior usage | rollout usage | success | success (mean) |\n|---|---|---|---|---|---|---|---|---|\n");
-    let fmt = |v: &[f64]| v.iter().map(|u| format!("{u:.2}")).collect::<Vec<_>>().join(" ");
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|u| format!("{u:.2}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
     for j in jobs {
         s.push_str(&format!(
             "| {} | {} | {} | {} | {:.2} | {} | {} | {} | {} |\n",
@@ -125,8 +153,12 @@ pub fn markdown(name: &str, variants: &[VariantSummary], jobs: &[JobSummary], wa
             j.log_likelihood,
             fmt(&j.posterior_usage),
             fmt(&j.evaluation.option_usage),
-            j.evaluation.success_rate.map_or("–".into(), |r| format!("{:.2}", r)),
-            j.evaluation.success_rate_mean_action.map_or("–".into(), |r| format!("{:.2}", r)),
+            j.evaluation
+                .success_rate
+                .map_or("–".into(), |r| format!("{:.2}", r)),
+            j.evaluation
+                .success_rate_mean_action
+                .map_or("–".into(), |r| format!("{:.2}", r)),
         ));
     }
     s

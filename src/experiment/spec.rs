@@ -201,17 +201,31 @@ impl ExperimentSpec {
     /// Checks the settings before any work starts.
     pub fn validate(&self) -> Result<()> {
         if self.name.is_empty() || self.name.contains(['/', '\\']) {
-            return Err(SpecError::invalid("name", "give a non-empty name without path separators").into());
+            return Err(SpecError::invalid(
+                "name",
+                "give a non-empty name without path separators",
+            )
+            .into());
         }
         if self.seeds.list().is_empty() {
-            return Err(SpecError::invalid("seeds", "no seeds: give a count ≥ 1 or a non-empty list").into());
+            return Err(SpecError::invalid(
+                "seeds",
+                "no seeds: give a count ≥ 1 or a non-empty list",
+            )
+            .into());
         }
         if let DataSource::Demonstrator { episodes: 0, .. } = self.data {
-            return Err(SpecError::invalid("data.episodes", "0 episodes: record at least one").into());
+            return Err(
+                SpecError::invalid("data.episodes", "0 episodes: record at least one").into(),
+            );
         }
         if let Some(s) = &self.sweep {
             if s.values.is_empty() {
-                return Err(SpecError::invalid("sweep.values", "an empty sweep: give at least one value").into());
+                return Err(SpecError::invalid(
+                    "sweep.values",
+                    "an empty sweep: give at least one value",
+                )
+                .into());
             }
         }
         Ok(())
@@ -226,8 +240,14 @@ mod tests {
     #[test]
     fn merge_patch_follows_rfc_7386() {
         let mut t = json!({"a": 1, "b": {"c": 2, "d": 3}, "e": [1]});
-        merge_patch(&mut t, &json!({"a": null, "b": {"c": 5}, "e": [2, 3], "f": {"g": 1}}));
-        assert_eq!(t, json!({"b": {"c": 5, "d": 3}, "e": [2, 3], "f": {"g": 1}}));
+        merge_patch(
+            &mut t,
+            &json!({"a": null, "b": {"c": 5}, "e": [2, 3], "f": {"g": 1}}),
+        );
+        assert_eq!(
+            t,
+            json!({"b": {"c": 5, "d": 3}, "e": [2, 3], "f": {"g": 1}})
+        );
     }
 
     #[test]
