@@ -17,11 +17,14 @@ use serde_json::Value;
 use super::folder::RunFolder;
 use crate::plots::{Frame, Panel, Series, draw, light, padded_range, palette};
 
-/// The EM iterations in `metrics.jsonl`: variant → seed → log-likelihoods.
-fn histories(folder: &RunFolder) -> Result<BTreeMap<String, BTreeMap<u64, Vec<(f64, f64)>>>> {
+/// Per variant, per seed: (EM iteration, log-likelihood) points.
+type Histories = BTreeMap<String, BTreeMap<u64, Vec<(f64, f64)>>>;
+
+/// The EM iterations in `metrics.jsonl`.
+fn histories(folder: &RunFolder) -> Result<Histories> {
     let path = folder.path("metrics.jsonl");
     let text = read_text(&path)?;
-    let mut out: BTreeMap<String, BTreeMap<u64, Vec<(f64, f64)>>> = BTreeMap::new();
+    let mut out: Histories = BTreeMap::new();
     for (i, line) in text.lines().enumerate() {
         let v: Value = serde_json::from_str(line)
             .map_err(|e| Error::json(format!("{}: line {}", path.display(), i + 1), &e))?;
