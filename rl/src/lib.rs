@@ -12,3 +12,5 @@ pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
     let _ = registry;
     Ok(())
 }
+
+pub mod rl_loop;

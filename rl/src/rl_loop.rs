@@ -1,0 +1,285 @@
+//! The reinforcement-learning loop of the paper's Table 1: L iterations; each samples M episodes
+//! from the current hierarchical policy, asks the weighter for RL weights w_t, and runs a few EM
+//! iterations whose M-step multiplies every weight by w_t (Sect. 3.2), with damping
+//! π̃ = α π_new + (1 − α) π_old (Sect. 5.2.1). The samples of the last `reuse` iterations form the
+//! batch.
+//!
+//! Episode i of iteration l draws from its own random stream of the seed, so the samples do not
+//! depend on the number of threads; episodes run in parallel.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::time::Instant;
+
+use optinf_framework::data::{Dataset, Trajectory};
+use optinf_framework::em::{Silent, run_em};
+use optinf_framework::env::Environment;
+use optinf_framework::error::{Result, SpecError};
+use optinf_framework::policy::ActionMode;
+use optinf_framework::rng::{seeded, streams};
+use optinf_framework::spec::EmSpec;
+use optinf_framework::{OptionModel, Weighter};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Builds a fresh environment (one per episode, so that episodes can run in parallel).
+pub type EnvFactory<'a> = dyn Fn() -> Result<Box<dyn Environment>> + Sync + 'a;
+
+/// Settings of the RL loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RlSettings {
+    /// L: policy updates.
+    pub iterations: usize,
+    /// M: episodes sampled per iteration.
+    pub episodes: usize,
+    /// EM iterations (M-steps) per update (Fig. 6b).
+    #[serde(default = "one")]
+    pub em_iterations: usize,
+    /// Damping α of each update (0.1 in the paper's discrete experiments; 1 = none).
+    #[serde(default = "default_damping")]
+    pub damping: f64,
+    /// The batch holds the samples of the last `reuse` iterations (1: only the newest).
+    #[serde(default = "one")]
+    pub reuse: usize,
+    /// An option with less unweighted posterior mass keeps its parameters.
+    #[serde(default = "default_min_mass")]
+    pub min_option_mass: f64,
+    /// Evaluate the policy every this many iterations (0: never; the last iteration is always
+    /// evaluated when `evaluation_episodes` > 0).
+    #[serde(default)]
+    pub evaluation_every: usize,
+    /// Episodes per evaluation (actions sampled; no learning).
+    #[serde(default)]
+    pub evaluation_episodes: usize,
+}
+
+fn one() -> usize {
+    1
+}
+fn default_damping() -> f64 {
+    0.1
+}
+fn default_min_mass() -> f64 {
+    1e-3
+}
+
+impl RlSettings {
+    /// Checks the settings before any work starts.
+    pub fn validate(&self) -> Result<(), SpecError> {
+        if self.iterations == 0 || self.episodes == 0 {
+            return Err(SpecError::invalid(
+                "rl",
+                "iterations and episodes must be at least 1",
+            ));
+        }
+        if self.em_iterations == 0 {
+            return Err(SpecError::invalid(
+                "rl.em_iterations",
+                "must be at least 1 (the number of M-steps per update)",
+            ));
+        }
+        if self.reuse == 0 {
+            return Err(SpecError::invalid(
+                "rl.reuse",
+                "must be at least 1 (1 uses only the newest samples)",
+            ));
+        }
+        EmSpec {
+            iterations: self.em_iterations,
+            tolerance: 0.0,
+            damping: self.damping,
+            min_option_mass: self.min_option_mass,
+        }
+        .validate()
+        .map_err(|e| match e {
+            SpecError::Invalid { place, message } => SpecError::Invalid {
+                place: place.replace("em.", "rl."),
+                message,
+            },
+            other => other,
+        })
+    }
+}
+
+/// Statistics of a set of episodes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeStats {
+    /// Episodes.
+    pub episodes: usize,
+    /// Mean undiscounted return.
+    pub average_return: f64,
+    /// Mean reward per step.
+    pub average_reward: f64,
+    /// Mean number of steps until the episode terminated (its length when it did not).
+    pub steps_to_goal: f64,
+    /// Fraction of episodes that reached a terminal state.
+    pub terminated: f64,
+    /// Fraction of steps spent in each option.
+    pub option_usage: Vec<f64>,
+    /// Mean number of steps between changes of the active option.
+    pub mean_duration: f64,
+}
+
+impl EpisodeStats {
+    /// The statistics of `episodes` of a `k`-option policy.
+    pub fn of(episodes: &[Trajectory], k: usize) -> Self {
+        let n = episodes.len().max(1) as f64;
+        let mut usage = vec![0.0; k];
+        let (mut steps, mut changes) = (0usize, 0usize);
+        for t in episodes {
+            steps += t.len();
+            if let Some(l) = t.latent() {
+                for o in &l.options {
+                    if *o < k {
+                        usage[*o] += 1.0;
+                    }
+                }
+                changes += 1 + l.options.windows(2).filter(|w| w[0] != w[1]).count();
+            }
+        }
+        EpisodeStats {
+            episodes: episodes.len(),
+            average_return: episodes.iter().map(Trajectory::total_reward).sum::<f64>() / n,
+            average_reward: episodes
+                .iter()
+                .map(|t| t.total_reward() / t.len() as f64)
+                .sum::<f64>()
+                / n,
+            steps_to_goal: episodes.iter().map(|t| t.len() as f64).sum::<f64>() / n,
+            terminated: episodes.iter().filter(|t| t.terminated()).count() as f64 / n,
+            option_usage: usage.iter().map(|u| u / steps.max(1) as f64).collect(),
+            mean_duration: steps as f64 / changes.max(1) as f64,
+        }
+    }
+}
+
+/// What one iteration of the loop reports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RlIteration {
+    /// 1-based iteration.
+    pub iteration: usize,
+    /// The episodes sampled in this iteration (exploration on: the online performance).
+    pub training: EpisodeStats,
+    /// What the weighter reported (achieved KL, entropy, temperature, ...).
+    pub diagnostics: BTreeMap<String, f64>,
+    /// Log-likelihood of the batch under the updated model (unweighted).
+    pub log_likelihood: f64,
+    /// An evaluation of the updated policy, when one was due.
+    pub evaluation: Option<EpisodeStats>,
+    /// Seconds since the loop started.
+    pub seconds: f64,
+}
+
+/// Hooks into the RL loop.
+pub trait RlObserver {
+    /// Called after every iteration; an error stops the loop.
+    fn observe(&mut self, iteration: &RlIteration) -> Result<()>;
+}
+
+impl<F: FnMut(&RlIteration) -> Result<()>> RlObserver for F {
+    fn observe(&mut self, iteration: &RlIteration) -> Result<()> {
+        self(iteration)
+    }
+}
+
+/// Stream base of training episodes: iteration l, episode i uses `TRAIN_BASE + l·2^20 + i`.
+pub const TRAIN_BASE: u64 = streams::ROLLOUT_BASE;
+/// Stream base of evaluation episodes.
+pub const EVALUATION_BASE: u64 = 5 << 40;
+/// Stream base of the weighter's randomness (plus the iteration).
+pub const WEIGHTER_BASE: u64 = 6 << 40;
+
+/// `n` episodes of the current policy, episode i from stream `base + i`, in parallel.
+pub fn sample_episodes(
+    model: &OptionModel,
+    make_env: &EnvFactory<'_>,
+    n: usize,
+    seed: u64,
+    base: u64,
+    mode: ActionMode,
+) -> Result<Vec<Trajectory>> {
+    (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut env = make_env()?;
+            let mut rng = seeded(seed, base + i as u64);
+            model.rollout(env.as_mut(), mode, None, &mut rng)
+        })
+        .collect()
+}
+
+/// Runs the loop; returns every iteration's report.
+pub fn run_rl(
+    model: &mut OptionModel,
+    make_env: &EnvFactory<'_>,
+    weighter: &mut dyn Weighter,
+    settings: &RlSettings,
+    seed: u64,
+    observer: &mut dyn RlObserver,
+) -> Result<Vec<RlIteration>> {
+    settings.validate()?;
+    let start = Instant::now();
+    let probe = make_env()?;
+    let (obs, act) = (probe.observation_space(), probe.action_space());
+    drop(probe);
+    let em = EmSpec {
+        iterations: settings.em_iterations,
+        tolerance: 0.0,
+        damping: settings.damping,
+        min_option_mass: settings.min_option_mass,
+    };
+    let k = model.options();
+    let mut recent: VecDeque<Vec<Trajectory>> = VecDeque::with_capacity(settings.reuse);
+    let mut reports = Vec::with_capacity(settings.iterations);
+    for l in 0..settings.iterations {
+        let base = TRAIN_BASE + ((l as u64) << 20);
+        let episodes = sample_episodes(
+            model,
+            make_env,
+            settings.episodes,
+            seed,
+            base,
+            ActionMode::Sample,
+        )?;
+        let training = EpisodeStats::of(&episodes, k);
+        if recent.len() == settings.reuse {
+            recent.pop_front();
+        }
+        recent.push_back(episodes);
+        let batch = Dataset::new(
+            obs.clone(),
+            act.clone(),
+            recent.iter().flatten().cloned().collect(),
+        )?;
+        let mut rng = seeded(seed, WEIGHTER_BASE + l as u64);
+        let weights = weighter.weights(&batch, model, &mut rng)?;
+        let outcome = run_em(model, &batch, Some(&weights), &em, &mut Silent)?;
+        let evaluate = settings.evaluation_episodes > 0
+            && (l + 1 == settings.iterations
+                || (settings.evaluation_every > 0 && (l + 1) % settings.evaluation_every == 0));
+        let evaluation = if evaluate {
+            let eval = sample_episodes(
+                model,
+                make_env,
+                settings.evaluation_episodes,
+                seed,
+                EVALUATION_BASE + ((l as u64) << 20),
+                ActionMode::Sample,
+            )?;
+            Some(EpisodeStats::of(&eval, k))
+        } else {
+            None
+        };
+        let report = RlIteration {
+            iteration: l + 1,
+            training,
+            diagnostics: weights.diagnostics.clone(),
+            log_likelihood: outcome.log_likelihood(),
+            evaluation,
+            seconds: start.elapsed().as_secs_f64(),
+        };
+        observer.observe(&report)?;
+        reports.push(report);
+    }
+    Ok(reports)
+}
