@@ -50,6 +50,11 @@ pub struct Evaluation {
     pub average_reward: f64,
     /// Average return (sum of rewards) over the stochastic rollouts.
     pub average_return: f64,
+    /// Mean length of the stochastic rollouts (the steps to goal of an episodic task; the
+    /// episode length when the goal was not reached).
+    pub steps_to_goal: f64,
+    /// Fraction of stochastic rollouts that ended in a terminal state.
+    pub terminated: f64,
     /// Fraction of rollout steps spent in each option.
     pub option_usage: Vec<f64>,
     /// Average number of steps an option stays active once activated.
@@ -70,7 +75,7 @@ pub fn evaluate(
     let mut usage = vec![0.0; k];
     let (mut wins, mut wins_mean) = (0usize, 0usize);
     let (mut reward_per_step, mut total_return) = (0.0, 0.0);
-    let (mut steps, mut activations) = (0usize, 0usize);
+    let (mut steps, mut activations, mut ended) = (0usize, 0usize, 0usize);
     let mut kept = Vec::new();
     for i in 0..n {
         let mut rng = seeded(seed, EVALUATION_BASE + i as u64);
@@ -88,6 +93,7 @@ pub fn evaluate(
             activations += 1 + l.options.windows(2).filter(|w| w[0] != w[1]).count();
         }
         steps += t.len();
+        ended += usize::from(t.terminated());
         if kept.len() < keep {
             kept.push(t);
         }
@@ -105,6 +111,8 @@ pub fn evaluate(
             success_rate_mean_action: success.map(|_| wins_mean as f64 / nf),
             average_reward: reward_per_step / nf,
             average_return: total_return / nf,
+            steps_to_goal: steps as f64 / nf,
+            terminated: ended as f64 / nf,
             option_usage: usage.iter().map(|u| u / steps.max(1) as f64).collect(),
             mean_duration: steps as f64 / activations.max(1) as f64,
         },

@@ -145,7 +145,13 @@ pub fn run_job(
     let mut env = build_environment(registry, &spec.environment)?;
     let demonstrations = match (&spec.data, file_data) {
         (_, Some(d)) => d.clone(),
-        (DataSource::Demonstrator { episodes, settings }, None) => {
+        (None, None) => {
+            return Err(Error::input(
+                "experiment",
+                "an imitation experiment needs \"data\"",
+            ));
+        }
+        (Some(DataSource::Demonstrator { episodes, settings }), None) => {
             let (kind, params) = split_kind(
                 &spec.environment,
                 "environment",
@@ -155,7 +161,7 @@ pub fn run_job(
             let mut demo = optinf_envs::demonstrator(&kind, &params, settings)?;
             optinf_envs::record(env.as_mut(), demo.as_mut(), *episodes, seed)?
         }
-        (DataSource::File { path }, None) => Dataset::read(path)?,
+        (Some(DataSource::File { path }), None) => Dataset::read(path)?,
     };
     let model_spec: ModelSpec =
         serde_json::from_value(spec.model.clone()).map_err(|e| Error::Json {

@@ -6,23 +6,26 @@ pub mod evaluate;
 pub mod folder;
 pub mod imitation;
 pub mod pendulum_plots;
+pub mod reinforcement;
 pub mod report;
+pub mod rl_plots;
 pub mod spec;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use optinf_framework::Dataset;
 use optinf_framework::error::{Error, Result};
 use optinf_framework::io::read_text;
+use optinf_framework::{Dataset, Space};
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
 use folder::RunFolder;
 use imitation::{JobResult, JobSummary, run_job};
+use reinforcement::{RlJobResult, RlJobSummary};
 use report::{VariantSummary, markdown, summarize};
-use spec::{DataSource, ExperimentSpec, merge_patch, set_pointer};
+use spec::{DataSource, ExperimentKind, ExperimentSpec, merge_patch, set_pointer};
 
 /// How to run an experiment.
 #[derive(Debug, Clone, Default)]
@@ -42,10 +45,9 @@ pub struct RunOptions {
 pub struct RunReport {
     /// The run folder.
     pub folder: PathBuf,
-    /// Per-variant aggregates.
-    pub variants: Vec<VariantSummary>,
-    /// Per-job summaries.
-    pub jobs: Vec<JobSummary>,
+    /// The contents of `summary.json`: per-variant aggregates (`variants`) and per-job summaries
+    /// (`jobs`).
+    pub summary: Value,
     /// Plot files written.
     pub plots: Vec<PathBuf>,
     /// Wall time.
@@ -108,16 +110,12 @@ fn variants(spec: &ExperimentSpec, value: &Value) -> Result<Vec<(String, Experim
     }
 }
 
-/// Runs an experiment spec file.
-pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
-    let start = Instant::now();
-    let (spec, value) = read_spec(path, options.quick)?;
-    let registry = crate::registry()?;
-    let variants = variants(&spec, &value)?;
-    let seeds = spec.seeds.list();
-    // Check every variant's model and environment before any work starts.
-    for (name, v) in &variants {
-        let env = imitation::build_environment(&registry, &v.environment)?;
+fn check_variants(
+    registry: &optinf_framework::Registry,
+    variants: &[(String, ExperimentSpec)],
+) -> Result<()> {
+    for (name, v) in variants {
+        let env = imitation::build_environment(registry, &v.environment)?;
         let model_spec: optinf_framework::ModelSpec = serde_json::from_value(v.model.clone())
             .map_err(|e| Error::Json {
                 place: format!("variant {name}: model"),
@@ -127,48 +125,103 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
             })?;
         optinf_framework::OptionModel::build(
             &model_spec,
-            &registry,
+            registry,
             Some(&env.observation_space()),
             Some(&env.action_space()),
         )?;
     }
+    Ok(())
+}
+
+fn progress(options: &RunOptions, jobs: usize, name: &str) -> ProgressBar {
+    if !options.progress {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(jobs as u64);
+    b.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    b.set_message(name.to_string());
+    b
+}
+
+/// Runs an experiment spec file.
+pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
+    let start = Instant::now();
+    let (spec, value) = read_spec(path, options.quick)?;
+    let registry = crate::registry()?;
+    let variants = variants(&spec, &value)?;
+    // Check every variant's model and environment before any work starts.
+    check_variants(&registry, &variants)?;
     let folder = match &options.out {
         Some(p) => RunFolder::create(p, options.force)?,
         None => RunFolder::fresh(Path::new("runs"), &spec.name)?,
     };
     folder.write_json("spec.json", &value)?;
-    let file_data = match &spec.data {
-        DataSource::File { path } => Some(Dataset::read(path)?),
-        DataSource::Demonstrator { .. } => None,
-    };
-
+    let seeds = spec.seeds.list();
     let jobs: Vec<(usize, u64)> = (0..variants.len())
         .flat_map(|v| seeds.iter().map(move |s| (v, *s)))
         .collect();
-    let bar = if options.progress {
-        let b = ProgressBar::new(jobs.len() as u64);
-        b.set_style(
-            ProgressStyle::with_template(
-                "{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        b.set_message(spec.name.clone());
-        b
-    } else {
-        ProgressBar::hidden()
+    let bar = progress(options, jobs.len(), &spec.name);
+    let (lines, summary, md) = match spec.kind {
+        ExperimentKind::Imitation => {
+            run_imitation(&registry, &spec, &variants, &jobs, &folder, &bar, options)?
+        }
+        ExperimentKind::Reinforcement => {
+            run_reinforcement(&registry, &variants, &jobs, &folder, &bar)?
+        }
+    };
+    bar.finish_and_clear();
+    let metrics = folder.path("metrics.jsonl");
+    if metrics.exists() {
+        std::fs::remove_file(&metrics).map_err(|e| Error::io(&metrics, e))?;
+    }
+    folder.append_lines("metrics.jsonl", &lines)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let mut summary = summary;
+    summary["name"] = json!(spec.name);
+    summary["wall_seconds"] = json!(seconds);
+    folder.write_json("summary.json", &summary)?;
+    folder.write_text(
+        "summary.md",
+        &format!("# {}\n\nWall time: {seconds:.1} s\n\n{md}", spec.name),
+    )?;
+    let plots = plot(folder.root())?;
+    Ok(RunReport {
+        folder: folder.root().to_path_buf(),
+        summary,
+        plots,
+        seconds,
+    })
+}
+
+type Outputs = (Vec<Value>, Value, String);
+
+fn run_imitation(
+    registry: &optinf_framework::Registry,
+    spec: &ExperimentSpec,
+    variants: &[(String, ExperimentSpec)],
+    jobs: &[(usize, u64)],
+    folder: &RunFolder,
+    bar: &ProgressBar,
+    options: &RunOptions,
+) -> Result<Outputs> {
+    let file_data = match &spec.data {
+        Some(DataSource::File { path }) => Some(Dataset::read(path)?),
+        _ => None,
     };
     let results: Vec<JobResult> = jobs
         .par_iter()
         .map(|(v, seed)| {
             let (name, vspec) = &variants[*v];
-            let r = run_job(&registry, vspec, name, *seed, file_data.as_ref());
+            let r = run_job(registry, vspec, name, *seed, file_data.as_ref());
             bar.inc(1);
             r
         })
         .collect::<Result<_>>()?;
-    bar.finish_and_clear();
-
     let mut lines = Vec::new();
     for r in &results {
         lines.extend(r.metric_lines());
@@ -180,23 +233,12 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
         if !folder.path(&data_file).exists() || options.force {
             folder.write_text(&data_file, &r.demonstrations.to_json_string())?;
         }
-        if !r.rollouts.is_empty() {
-            let d = Dataset::new(
-                r.demonstrations.observation_space().clone(),
-                r.demonstrations.action_space().clone(),
-                r.rollouts.clone(),
-            )?;
-            folder.write_text(
-                &format!("rollouts/{}/seed-{}.json", r.variant, r.seed),
-                &d.to_json_string(),
-            )?;
-        }
+        let spaces = (
+            r.demonstrations.observation_space(),
+            r.demonstrations.action_space(),
+        );
+        write_rollouts(folder, &r.variant, r.seed, spaces, &r.rollouts)?;
     }
-    let metrics = folder.path("metrics.jsonl");
-    if metrics.exists() {
-        std::fs::remove_file(&metrics).map_err(|e| Error::io(&metrics, e))?;
-    }
-    folder.append_lines("metrics.jsonl", &lines)?;
     let summaries: Vec<JobSummary> = results.iter().map(JobResult::summary).collect();
     let variant_summaries: Vec<VariantSummary> = variants
         .iter()
@@ -205,23 +247,76 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
             summarize(name, &js)
         })
         .collect();
-    let seconds = start.elapsed().as_secs_f64();
-    folder.write_json(
-        "summary.json",
-        &json!({"name": spec.name, "wall_seconds": seconds, "variants": variant_summaries, "jobs": summaries}),
-    )?;
-    folder.write_text(
-        "summary.md",
-        &markdown(&spec.name, &variant_summaries, &summaries, seconds),
-    )?;
-    let plots = plot(folder.root())?;
-    Ok(RunReport {
-        folder: folder.root().to_path_buf(),
-        variants: variant_summaries,
-        jobs: summaries,
-        plots,
-        seconds,
-    })
+    let md = markdown(&variant_summaries, &summaries);
+    Ok((
+        lines,
+        json!({"kind": "imitation", "variants": variant_summaries, "jobs": summaries}),
+        md,
+    ))
+}
+
+fn write_rollouts(
+    folder: &RunFolder,
+    variant: &str,
+    seed: u64,
+    spaces: (&Space, &Space),
+    rollouts: &[optinf_framework::Trajectory],
+) -> Result<()> {
+    if !rollouts.is_empty() {
+        let d = Dataset::new(spaces.0.clone(), spaces.1.clone(), rollouts.to_vec())?;
+        folder.write_text(
+            &format!("rollouts/{variant}/seed-{seed}.json"),
+            &d.to_json_string(),
+        )?;
+    }
+    Ok(())
+}
+
+fn run_reinforcement(
+    registry: &optinf_framework::Registry,
+    variants: &[(String, ExperimentSpec)],
+    jobs: &[(usize, u64)],
+    folder: &RunFolder,
+    bar: &ProgressBar,
+) -> Result<Outputs> {
+    let results: Vec<RlJobResult> = jobs
+        .par_iter()
+        .map(|(v, seed)| {
+            let (name, vspec) = &variants[*v];
+            let r = reinforcement::run_job(registry, vspec, name, *seed);
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    let mut lines = Vec::new();
+    for r in &results {
+        lines.extend(r.metric_lines());
+        folder.write_text(
+            &format!("models/{}/seed-{}.json", r.variant, r.seed),
+            &r.model,
+        )?;
+        write_rollouts(
+            folder,
+            &r.variant,
+            r.seed,
+            (&r.observation_space, &r.action_space),
+            &r.rollouts,
+        )?;
+    }
+    let summaries: Vec<RlJobSummary> = results.iter().map(RlJobResult::summary).collect();
+    let variant_summaries: Vec<report::RlVariantSummary> = variants
+        .iter()
+        .map(|(name, _)| {
+            let js: Vec<&RlJobSummary> = summaries.iter().filter(|j| &j.variant == name).collect();
+            report::summarize_rl(name, &js)
+        })
+        .collect();
+    let md = report::markdown_rl(&variant_summaries, &summaries);
+    Ok((
+        lines,
+        json!({"kind": "reinforcement", "variants": variant_summaries, "jobs": summaries}),
+        md,
+    ))
 }
 
 /// Draws (or redraws) the plots of a run folder.

@@ -127,7 +127,12 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
         folder.path(&format!("models/{variant}/seed-{seed}.json")),
         &registry,
     )?;
-    let demos = Dataset::read(folder.path(&format!("data/seed-{seed}.json")))?;
+    let demos_path = folder.path(&format!("data/seed-{seed}.json"));
+    let demos = if demos_path.exists() {
+        Some(Dataset::read(&demos_path)?)
+    } else {
+        None
+    };
     let rollouts_path = folder.path(&format!("rollouts/{variant}/seed-{seed}.json"));
     let rollouts = if rollouts_path.exists() {
         Some(Dataset::read(&rollouts_path)?)
@@ -136,7 +141,7 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     };
     let k = model.options();
 
-    let demo_pts = points(&demos);
+    let demo_pts = demos.as_ref().map(points).unwrap_or_default();
     let roll_pts = rollouts.as_ref().map(points).unwrap_or_default();
     let w_max = demo_pts
         .iter()
@@ -197,12 +202,14 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
             markers: true,
         })
         .collect();
-    series.push(Series {
-        label: "demonstrations".into(),
-        points: demo_pts,
-        color: RGBColor(200, 0, 0),
-        markers: true,
-    });
+    if !demo_pts.is_empty() {
+        series.push(Series {
+            label: "demonstrations".into(),
+            points: demo_pts,
+            color: RGBColor(200, 0, 0),
+            markers: true,
+        });
+    }
     if !roll_pts.is_empty() {
         series.push(Series {
             label: "rollouts of the learned policy".into(),

@@ -3,6 +3,7 @@
 use serde::Serialize;
 
 use super::imitation::JobSummary;
+use super::reinforcement::RlJobSummary;
 
 /// Mean, standard deviation, minimum and maximum of a set of numbers.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
@@ -118,8 +119,8 @@ fn pct(s: &Option<Spread>) -> String {
 }
 
 /// A Markdown table of the variants, and the per-seed details.
-pub fn markdown(name: &str, variants: &[VariantSummary], jobs: &[JobSummary], wall: f64) -> String {
-    let mut s = format!("# {name}\n\nWall time: {wall:.1} s\n\n");
+pub fn markdown(variants: &[VariantSummary], jobs: &[JobSummary]) -> String {
+    let mut s = String::new();
     s.push_str("| variant | seeds | converged ≤ 10 it. | monotone | success (sampled) | success (mean action) | reward / step | unused option |\n");
     s.push_str("|---|---|---|---|---|---|---|---|\n");
     for v in variants {
@@ -159,6 +160,121 @@ pub fn markdown(name: &str, variants: &[VariantSummary], jobs: &[JobSummary], wa
             j.evaluation
                 .success_rate_mean_action
                 .map_or("–".into(), |r| format!("{:.2}", r)),
+        ));
+    }
+    s
+}
+
+/// One variant of a reinforcement experiment, aggregated over seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct RlVariantSummary {
+    /// Variant name.
+    pub variant: String,
+    /// Number of seeds.
+    pub seeds: usize,
+    /// Mean steps to goal of the final evaluation rollouts, over seeds.
+    pub final_steps_to_goal: Spread,
+    /// Final average return, over seeds.
+    pub final_return: Spread,
+    /// Final average reward per step, over seeds.
+    pub final_reward_per_step: Spread,
+    /// Final success rate (when the experiment has a criterion), over seeds.
+    pub success_rate: Option<Spread>,
+    /// Optimal expected steps to goal (grid worlds).
+    pub optimal_steps: Option<f64>,
+    /// Seeds whose final steps to goal is within the target factor of the optimum.
+    pub seeds_within_target: usize,
+    /// Per seed: the first iteration whose training episodes reached the target (None: never).
+    pub reached_target_at: Vec<Option<usize>>,
+    /// Wall time of the variant's jobs (sum over seeds).
+    pub seconds: f64,
+}
+
+/// Aggregates the jobs of one variant of a reinforcement experiment.
+pub fn summarize_rl(variant: &str, jobs: &[&RlJobSummary]) -> RlVariantSummary {
+    let optimal = jobs.iter().find_map(|j| j.optimal_steps);
+    let rates: Vec<f64> = jobs
+        .iter()
+        .filter_map(|j| j.evaluation.success_rate)
+        .collect();
+    RlVariantSummary {
+        variant: variant.to_string(),
+        seeds: jobs.len(),
+        final_steps_to_goal: Spread::of(
+            &jobs
+                .iter()
+                .map(|j| j.final_steps_to_goal)
+                .collect::<Vec<_>>(),
+        ),
+        final_return: Spread::of(
+            &jobs
+                .iter()
+                .map(|j| j.evaluation.average_return)
+                .collect::<Vec<_>>(),
+        ),
+        final_reward_per_step: Spread::of(
+            &jobs
+                .iter()
+                .map(|j| j.evaluation.average_reward)
+                .collect::<Vec<_>>(),
+        ),
+        success_rate: (!rates.is_empty()).then(|| Spread::of(&rates)),
+        optimal_steps: optimal,
+        seeds_within_target: optimal.map_or(0, |o| {
+            jobs.iter()
+                .filter(|j| j.final_steps_to_goal <= super::reinforcement::TARGET_FACTOR * o)
+                .count()
+        }),
+        reached_target_at: jobs.iter().map(|j| j.reached_target_at).collect(),
+        seconds: jobs.iter().map(|j| j.seconds).sum(),
+    }
+}
+
+/// A Markdown table of a reinforcement experiment.
+pub fn markdown_rl(variants: &[RlVariantSummary], jobs: &[RlJobSummary]) -> String {
+    let mut s = String::from(
+        "| variant | seeds | final steps to goal | optimal | within 1.25× | first iteration within 1.25× (per seed) | final return | reward / step | success |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for v in variants {
+        let reached: Vec<String> = v
+            .reached_target_at
+            .iter()
+            .map(|r| r.map_or("–".into(), |i| i.to_string()))
+            .collect();
+        s.push_str(&format!(
+            "| {} | {} | {:.1} ± {:.1} | {} | {} | {} | {:.1} ± {:.1} | {:.3} ± {:.3} | {} |\n",
+            v.variant,
+            v.seeds,
+            v.final_steps_to_goal.mean,
+            v.final_steps_to_goal.std,
+            v.optimal_steps.map_or("–".into(), |o| format!("{o:.2}")),
+            v.seeds_within_target,
+            reached.join(" "),
+            v.final_return.mean,
+            v.final_return.std,
+            v.final_reward_per_step.mean,
+            v.final_reward_per_step.std,
+            pct(&v.success_rate),
+        ));
+    }
+    s.push_str("\n## Per seed\n\n| variant | seed | final steps to goal | first iteration within 1.25× | last training return | rollout option usage | success |\n|---|---|---|---|---|---|---|\n");
+    for j in jobs {
+        s.push_str(&format!(
+            "| {} | {} | {:.1} | {} | {:.1} | {} | {} |\n",
+            j.variant,
+            j.seed,
+            j.final_steps_to_goal,
+            j.reached_target_at.map_or("–".into(), |i| i.to_string()),
+            j.last_training_return,
+            j.evaluation
+                .option_usage
+                .iter()
+                .map(|u| format!("{u:.2}"))
+                .collect::<Vec<_>>()
+                .join(" "),
+            j.evaluation
+                .success_rate
+                .map_or("–".into(), |r| format!("{r:.2}")),
         ));
     }
     s

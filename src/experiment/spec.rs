@@ -23,6 +23,17 @@ use optinf_framework::error::{Error, Result, SpecError};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+/// What an experiment does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExperimentKind {
+    /// Fit demonstrations by EM (Sect. 2, 5.1).
+    #[default]
+    Imitation,
+    /// The RL loop of Table 1 (Sect. 3, 5.2).
+    Reinforcement,
+}
+
 /// An experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -32,10 +43,20 @@ pub struct ExperimentSpec {
     /// What the experiment reproduces.
     #[serde(default)]
     pub description: String,
+    /// Imitation (default) or reinforcement.
+    #[serde(default)]
+    pub kind: ExperimentKind,
     /// The environment, `{"type": kind, ...}`.
     pub environment: Value,
-    /// Where the demonstrations come from.
-    pub data: DataSource,
+    /// Where the demonstrations come from (imitation).
+    #[serde(default)]
+    pub data: Option<DataSource>,
+    /// The reinforcement learner, `{"type": kind, ...}` (reinforcement).
+    #[serde(default)]
+    pub weighter: Option<Value>,
+    /// The RL loop's settings (reinforcement).
+    #[serde(default)]
+    pub rl: Option<optinf_rl::rl_loop::RlSettings>,
     /// The model spec.
     pub model: Value,
     /// The seeds: a count (seeds 0..n) or a list.
@@ -214,10 +235,43 @@ impl ExperimentSpec {
             )
             .into());
         }
-        if let DataSource::Demonstrator { episodes: 0, .. } = self.data {
-            return Err(
-                SpecError::invalid("data.episodes", "0 episodes: record at least one").into(),
-            );
+        match self.kind {
+            ExperimentKind::Imitation => match &self.data {
+                None => {
+                    return Err(SpecError::invalid(
+                        "data",
+                        "an imitation experiment needs \"data\": {\"type\": \"demonstrator\", \"episodes\": N} or {\"type\": \"file\", \"path\": ...}",
+                    )
+                    .into());
+                }
+                Some(DataSource::Demonstrator { episodes: 0, .. }) => {
+                    return Err(SpecError::invalid(
+                        "data.episodes",
+                        "0 episodes: record at least one",
+                    )
+                    .into());
+                }
+                Some(_) => {}
+            },
+            ExperimentKind::Reinforcement => {
+                if self.weighter.is_none() {
+                    return Err(SpecError::invalid(
+                        "weighter",
+                        "a reinforcement experiment needs a weighter, e.g. {\"type\": \"lspi\"}; `optinf list` shows the kinds",
+                    )
+                    .into());
+                }
+                match &self.rl {
+                    None => {
+                        return Err(SpecError::invalid(
+                            "rl",
+                            "a reinforcement experiment needs \"rl\": {\"iterations\": L, \"episodes\": M, ...}",
+                        )
+                        .into());
+                    }
+                    Some(rl) => rl.validate()?,
+                }
+            }
         }
         if let Some(s) = &self.sweep {
             if s.values.is_empty() {

@@ -1,0 +1,206 @@
+//! The reinforcement-learning experiment (Sect. 3, 5.2): per variant and seed, run the RL loop of
+//! Table 1 from a seeded random initialisation, then evaluate the final policy.
+
+use std::time::Instant;
+
+use optinf_framework::data::Trajectory;
+use optinf_framework::em::initialize;
+use optinf_framework::error::{Error, Result};
+use optinf_framework::registry::{Registry, WeighterContext, split_kind};
+use optinf_framework::{ModelSpec, OptionModel, Space};
+use optinf_rl::rl_loop::{RlIteration, run_rl};
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use super::evaluate::{Evaluation, evaluate};
+use super::imitation::build_environment;
+use super::spec::ExperimentSpec;
+
+/// One (variant, seed) job's results.
+#[derive(Debug, Clone)]
+pub struct RlJobResult {
+    /// Variant name.
+    pub variant: String,
+    /// Seed.
+    pub seed: u64,
+    /// Every iteration's report.
+    pub iterations: Vec<RlIteration>,
+    /// The final model (saved-model JSON).
+    pub model: String,
+    /// The final evaluation.
+    pub evaluation: Evaluation,
+    /// A few evaluation rollouts (for plots).
+    pub rollouts: Vec<Trajectory>,
+    /// The optimal expected steps to goal of the environment, when known (grid worlds).
+    pub optimal_steps: Option<f64>,
+    /// The environment's observation space.
+    pub observation_space: Space,
+    /// The environment's action space.
+    pub action_space: Space,
+    /// Wall time.
+    pub seconds: f64,
+}
+
+/// A job's summary.
+#[derive(Debug, Clone, Serialize)]
+pub struct RlJobSummary {
+    /// Variant.
+    pub variant: String,
+    /// Seed.
+    pub seed: u64,
+    /// The final evaluation (the experiment's `evaluation` rollouts).
+    pub evaluation: Evaluation,
+    /// Mean steps to goal of the final evaluation rollouts.
+    pub final_steps_to_goal: f64,
+    /// Optimal expected steps to goal (grid worlds).
+    pub optimal_steps: Option<f64>,
+    /// First iteration whose training episodes averaged at most `target_factor` × optimal steps.
+    pub reached_target_at: Option<usize>,
+    /// Training average return of the last iteration.
+    pub last_training_return: f64,
+    /// Wall time.
+    pub seconds: f64,
+}
+
+/// The factor on the optimal steps to goal that counts as "reached".
+pub const TARGET_FACTOR: f64 = 1.25;
+
+impl RlJobResult {
+    /// The summary of this job.
+    pub fn summary(&self) -> RlJobSummary {
+        let reached_target_at = self.optimal_steps.and_then(|opt| {
+            self.iterations
+                .iter()
+                .find(|r| r.training.steps_to_goal <= TARGET_FACTOR * opt)
+                .map(|r| r.iteration)
+        });
+        RlJobSummary {
+            variant: self.variant.clone(),
+            seed: self.seed,
+            evaluation: self.evaluation.clone(),
+            final_steps_to_goal: self.evaluation.steps_to_goal,
+            optimal_steps: self.optimal_steps,
+            reached_target_at,
+            last_training_return: self
+                .iterations
+                .last()
+                .map_or(f64::NAN, |r| r.training.average_return),
+            seconds: self.seconds,
+        }
+    }
+
+    /// One metrics line per iteration, then the evaluation.
+    pub fn metric_lines(&self) -> Vec<Value> {
+        let mut out: Vec<Value> = self
+            .iterations
+            .iter()
+            .map(|r| {
+                let mut v = serde_json::to_value(r).unwrap_or(Value::Null);
+                if let Value::Object(o) = &mut v {
+                    o.insert("event".into(), json!("rl_iteration"));
+                    o.insert("variant".into(), json!(self.variant));
+                    o.insert("seed".into(), json!(self.seed));
+                }
+                v
+            })
+            .collect();
+        let mut s = serde_json::to_value(self.summary()).unwrap_or(Value::Null);
+        if let Value::Object(o) = &mut s {
+            o.insert("event".into(), json!("evaluation"));
+        }
+        out.push(s);
+        out
+    }
+}
+
+/// The optimal expected steps to goal of a grid-world environment spec (None for other kinds).
+pub fn optimal_steps(env_spec: &Value) -> Option<f64> {
+    let kind = env_spec.get("type")?.as_str()?;
+    let mut params = env_spec.clone();
+    if let Value::Object(o) = &mut params {
+        o.remove("type");
+    }
+    let world = optinf_envs::GridWorld::from_kind(kind, &params, "environment").ok()?;
+    Some(optinf_envs::grid::value_iteration::solve(&world).start_expected_steps())
+}
+
+/// Runs one (variant, seed) job.
+pub fn run_job(
+    registry: &Registry,
+    spec: &ExperimentSpec,
+    variant: &str,
+    seed: u64,
+) -> Result<RlJobResult> {
+    let start = Instant::now();
+    let rl = spec
+        .rl
+        .clone()
+        .ok_or_else(|| Error::input("experiment", "a reinforcement experiment needs \"rl\""))?;
+    let weighter_spec = spec.weighter.clone().ok_or_else(|| {
+        Error::input(
+            "experiment",
+            "a reinforcement experiment needs \"weighter\"",
+        )
+    })?;
+    let make_env = || build_environment(registry, &spec.environment);
+    let mut env = make_env()?;
+    let model_spec: ModelSpec =
+        serde_json::from_value(spec.model.clone()).map_err(|e| Error::Json {
+            place: "experiment model".into(),
+            line: 0,
+            column: 0,
+            message: e.to_string(),
+        })?;
+    let mut model = OptionModel::build(
+        &model_spec,
+        registry,
+        Some(&env.observation_space()),
+        Some(&env.action_space()),
+    )?;
+    initialize(&mut model, None, &model_spec.init, seed)?;
+    let (kind, params) = split_kind(&weighter_spec, "weighter", registry.weighters(), None)?;
+    let mut weighter = registry.build_weighter(
+        &kind,
+        &params,
+        &WeighterContext {
+            place: "weighter".into(),
+            options: model.options(),
+            observation_space: env.observation_space(),
+            action_space: env.action_space(),
+        },
+    )?;
+    let iterations = run_rl(
+        &mut model,
+        &make_env,
+        weighter.as_mut(),
+        &rl,
+        seed,
+        &mut |_: &RlIteration| Ok(()),
+    )?;
+    let (evaluation, rollouts) = evaluate(
+        &model,
+        env.as_mut(),
+        spec.evaluation.rollouts,
+        spec.evaluation.success.as_ref(),
+        seed,
+        3,
+    )?;
+    model.set_fitted(json!({
+        "experiment": spec.name,
+        "variant": variant,
+        "seed": seed,
+        "rl_iterations": iterations.len(),
+    }));
+    Ok(RlJobResult {
+        variant: variant.to_string(),
+        seed,
+        iterations,
+        model: model.to_json_string(),
+        evaluation,
+        rollouts,
+        optimal_steps: optimal_steps(&spec.environment),
+        observation_space: env.observation_space(),
+        action_space: env.action_space(),
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
