@@ -3,26 +3,59 @@
 //! The option model's built-in components (Sect. 2.2.2, Sect. 5), each a registered kind usable
 //! from a JSON spec:
 //!
-//! | family | kinds |
-//! |---|---|
-//! | feature maps | `tabular` |
-//! | activations | `tabular` |
-//! | terminations | `tabular` |
-//! | sub-policies | `categorical` |
+//! | family | kind | what it is |
+//! |---|---|---|
+//! | feature map | `tabular` | one-hot of a `Discrete(n)` state ([`TabularFeatures`]) |
+//! | feature map | `polynomial` | all monomials of degree ≤ n of inputs scaled to [−1, 1]; degree 2 is the paper's squared expansion ([`PolynomialFeatures`]) |
+//! | feature map | `fourier` | full coupled Fourier basis of order n, (n + 1)^d features ([`FourierFeatures`]) |
+//! | feature map | `periodic` | chosen angle dimensions → (sin, cos), others passed through ([`PeriodicFeatures`]) |
+//! | feature map | `bias` | the input with a constant 1 appended ([`BiasFeatures`]) |
+//! | feature map | `concat` | identity; names the concatenation of a list of inputs ([`ConcatFeatures`]) |
+//! | activation | `tabular` | a categorical over options per discrete state ([`TabularActivation`]) |
+//! | activation | `softmax` | multinomial logistic regression over features, Newton/IRLS ([`SoftmaxActivation`]) |
+//! | termination | `tabular` | a Bernoulli per discrete state ([`TabularTermination`]) |
+//! | termination | `logistic` | logistic regression over features, Newton/IRLS ([`LogisticTermination`]) |
+//! | termination | `always` | β ≡ 1, terminations disabled (Fig. 7b) ([`FixedTermination`]) |
+//! | termination | `constant` | β ≡ p, a fixed termination prior (Fig. 7a) ([`FixedTermination`]) |
+//! | sub-policy | `categorical` | a state-independent categorical over discrete actions ([`CategoricalSubPolicy`]) |
+//! | sub-policy | `softmax` | a categorical over discrete actions, logits linear in features ([`SoftmaxSubPolicy`]) |
+//! | sub-policy | `linear_gaussian` | a ~ N(W φ, Σ), full or diagonal Σ, weighted ridge least squares ([`LinearGaussian`]) |
+//!
+//! Each kind's module documents its spec fields, its fit (the equation it maximises), its
+//! parameter vector (what damping mixes) and its `perturb`. Every kind passes the framework's
+//! conformance kit ([`optinf_framework::conformance`]); `tests/conformance.rs` runs it.
 //!
 //! [`register`] adds them to a registry, exactly as a plugin's loader does.
+//!
+//! ```
+//! use optinf_framework::Registry;
+//! let mut registry = Registry::new();
+//! optinf_components::register(&mut registry).unwrap();
+//! assert!(registry.feature_maps().known().contains(&"polynomial".to_string()));
+//! ```
 
 pub mod activation;
 pub mod features;
+pub mod glm;
 pub mod sub_policy;
 pub mod termination;
 mod util;
 
 use optinf_framework::registry::{Origin, Registry};
 
+pub use activation::softmax::SoftmaxActivation;
 pub use activation::tabular::TabularActivation;
+pub use features::bias::BiasFeatures;
+pub use features::concat::ConcatFeatures;
+pub use features::fourier::FourierFeatures;
+pub use features::periodic::PeriodicFeatures;
+pub use features::polynomial::PolynomialFeatures;
 pub use features::tabular::TabularFeatures;
 pub use sub_policy::categorical::CategoricalSubPolicy;
+pub use sub_policy::linear_gaussian::{CovarianceKind, LinearGaussian};
+pub use sub_policy::softmax::SoftmaxSubPolicy;
+pub use termination::constant::FixedTermination;
+pub use termination::logistic::LogisticTermination;
 pub use termination::tabular::TabularTermination;
 
 /// Registers this crate's kinds.
@@ -33,20 +66,75 @@ pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
         "one-hot encoding of a Discrete state",
         TabularFeatures::build,
     )?;
+    r.feature_map(
+        "polynomial",
+        "all monomials of degree ≤ n of the inputs scaled to [-1, 1] (degree 2: squared expansion)",
+        PolynomialFeatures::build,
+    )?;
+    r.feature_map(
+        "fourier",
+        "full Fourier basis of order n on inputs scaled to [0, 1] (Konidaris et al. 2011)",
+        FourierFeatures::build,
+    )?;
+    r.feature_map(
+        "periodic",
+        "chosen angle dimensions as (sin, cos), the others passed through",
+        PeriodicFeatures::build,
+    )?;
+    r.feature_map(
+        "bias",
+        "the input with a constant 1 column appended",
+        BiasFeatures::build,
+    )?;
+    r.feature_map(
+        "concat",
+        "identity: names the concatenation of a list of input nodes",
+        ConcatFeatures::build,
+    )?;
     r.activation(
         "tabular",
         "a categorical over options for each discrete state",
         TabularActivation::build,
+    )?;
+    r.activation(
+        "softmax",
+        "multinomial logistic regression over features (Newton/IRLS, L2)",
+        SoftmaxActivation::build,
     )?;
     r.termination(
         "tabular",
         "a Bernoulli termination probability for each discrete state",
         TabularTermination::build,
     )?;
+    r.termination(
+        "logistic",
+        "logistic regression over features (Newton/IRLS, L2, init_prob)",
+        LogisticTermination::build,
+    )?;
+    r.termination(
+        "always",
+        "terminate at every step (terminations disabled)",
+        FixedTermination::build_always,
+    )?;
+    r.termination(
+        "constant",
+        "a fixed termination probability p",
+        FixedTermination::build_constant,
+    )?;
     r.sub_policy(
         "categorical",
         "a state-independent categorical over discrete actions",
         CategoricalSubPolicy::build,
+    )?;
+    r.sub_policy(
+        "softmax",
+        "a categorical over discrete actions with logits linear in the features",
+        SoftmaxSubPolicy::build,
+    )?;
+    r.sub_policy(
+        "linear_gaussian",
+        "a Gaussian over Box actions with mean W φ(s) and a full or diagonal covariance",
+        LinearGaussian::build,
     )?;
     Ok(())
 }

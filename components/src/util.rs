@@ -134,3 +134,119 @@ pub fn set_table(place: &str, table: &mut [Vec<f64>], parameters: &[f64]) -> Res
     }
     Ok(())
 }
+
+/// A `"scale": {"low": [...], "high": [...]}` field: the box a feature map scales its inputs by,
+/// in place of the input space's bounds.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScaleSpec {
+    /// Lower bound of every input dimension.
+    pub low: Vec<f64>,
+    /// Upper bound of every input dimension.
+    pub high: Vec<f64>,
+}
+
+/// The finite `(low, high)` of every input dimension that a scaling feature map uses: the
+/// `scale` field if given, the input space's bounds otherwise. Refuses infinite or empty
+/// intervals with a spec error that names the node and says how to fix it.
+pub fn scaling_bounds(
+    ctx: &optinf_framework::component::FeatureContext,
+    kind: &str,
+    scale: Option<&ScaleSpec>,
+) -> Result<Vec<(f64, f64)>> {
+    let d = ctx.input_space.dim();
+    let invalid = |message: String| -> Error {
+        SpecError::InvalidParams {
+            place: ctx.place.clone(),
+            kind: kind.to_string(),
+            message,
+        }
+        .into()
+    };
+    match scale {
+        Some(s) => {
+            if s.low.len() != d || s.high.len() != d {
+                return Err(invalid(format!(
+                    "`scale` has {} low and {} high bounds, but node `{}` has width {d}",
+                    s.low.len(),
+                    s.high.len(),
+                    ctx.input_node
+                )));
+            }
+            let mut out = Vec::with_capacity(d);
+            for (j, (l, h)) in s.low.iter().zip(&s.high).enumerate() {
+                if !(l.is_finite() && h.is_finite() && l < h) {
+                    return Err(invalid(format!(
+                        "`scale` dimension {j}: [{l}, {h}] must be a finite interval with low < high"
+                    )));
+                }
+                out.push((*l, *h));
+            }
+            Ok(out)
+        }
+        None => {
+            let mut out = Vec::with_capacity(d);
+            for j in 0..d {
+                let (l, h) = ctx
+                    .input_space
+                    .bounds(j)
+                    .unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+                if !(l.is_finite() && h.is_finite()) {
+                    return Err(SpecError::invalid(
+                        ctx.place.clone(),
+                        format!(
+                            "{kind} features scale their inputs by the input space's bounds, but dimension {j} of node `{}` is unbounded ([{l}, {h}]); bound the space (e.g. the observation_space's low/high) or add a \"scale\": {{\"low\": [...], \"high\": [...]}} field to this node",
+                            ctx.input_node
+                        ),
+                    )
+                    .into());
+                }
+                if l >= h {
+                    return Err(SpecError::invalid(
+                        ctx.place.clone(),
+                        format!(
+                            "{kind} features scale their inputs by the input space's bounds, but dimension {j} of node `{}` has zero width ([{l}, {h}]); add a \"scale\": {{\"low\": [...], \"high\": [...]}} field to this node",
+                            ctx.input_node
+                        ),
+                    )
+                    .into());
+                }
+                out.push((l, h));
+            }
+            Ok(out)
+        }
+    }
+}
+
+/// The `(low, high)` of every dimension of a space (infinite where unbounded).
+pub fn space_bounds(space: &Space) -> Vec<(f64, f64)> {
+    (0..space.dim())
+        .map(|j| {
+            space
+                .bounds(j)
+                .unwrap_or((f64::NEG_INFINITY, f64::INFINITY))
+        })
+        .collect()
+}
+
+/// Checks a feature batch (width, at least one row, finite), naming `place`.
+pub fn check_input(place: &str, input: &DMatrix<f64>, width: usize) -> Result<()> {
+    optinf_framework::component::check_features(place, input, width)
+}
+
+/// Checks one feature row (width and finiteness), naming `place`.
+pub fn check_row(place: &str, row: &[f64], width: usize) -> Result<()> {
+    if row.len() != width {
+        return Err(Error::input(
+            place,
+            format!("feature row has width {}, expected {width}", row.len()),
+        ));
+    }
+    if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+        return Err(Error::input(
+            place,
+            format!("feature column {j} is {}; features must be finite", row[j]),
+        ));
+    }
+    Ok(())
+}

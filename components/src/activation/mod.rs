@@ -1,3 +1,4 @@
 //! Activation policies π(o|s) (Sect. 2.2.2, Eq. 15).
 
+pub mod softmax;
 pub mod tabular;

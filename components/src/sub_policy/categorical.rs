@@ -3,7 +3,8 @@
 //!
 //! Fit (Eq. 16, closed form): with the weights rescaled to their mass, n(a) = Σ_{t: a_t = a} w_t and
 //! π(a) = (n(a) + c) / (Σ n + m c), c = `pseudo_count` (default 0.01 samples). Parameters: the m
-//! probabilities.
+//! probabilities. Although it ignores the features, it checks the rows it is given (width,
+//! finiteness, at least one row) like every other sub-policy.
 
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::component::{
@@ -19,7 +20,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_table, ln, set_table};
+use crate::util::{check_input, check_pseudo_count, check_row, check_table, ln, set_table};
 
 const PLACE: &str = "categorical sub-policy";
 
@@ -129,6 +130,7 @@ impl SubPolicy for CategoricalSubPolicy {
     }
 
     fn log_prob(&self, phi: &DMatrix<f64>, actions: &Actions) -> Result<DVector<f64>> {
+        check_input(PLACE, phi, self.input_dim)?;
         let a = self.discrete(actions)?;
         if phi.nrows() != a.len() {
             return Err(Error::input(
@@ -145,11 +147,13 @@ impl SubPolicy for CategoricalSubPolicy {
         ))
     }
 
-    fn sample(&self, _phi_row: &[f64], rng: &mut dyn Rng) -> Result<Action> {
+    fn sample(&self, phi_row: &[f64], rng: &mut dyn Rng) -> Result<Action> {
+        check_row(PLACE, phi_row, self.input_dim)?;
         Ok(Action::Discrete(sample_index(&self.probs[0], rng)))
     }
 
-    fn mean_action(&self, _phi_row: &[f64]) -> Result<Action> {
+    fn mean_action(&self, phi_row: &[f64]) -> Result<Action> {
+        check_row(PLACE, phi_row, self.input_dim)?;
         let p = &self.probs[0];
         let best = (0..p.len()).fold(0, |b, i| if p[i] > p[b] { i } else { b });
         Ok(Action::Discrete(best))
@@ -161,6 +165,7 @@ impl SubPolicy for CategoricalSubPolicy {
         actions: &Actions,
         weights: SampleWeights<'_>,
     ) -> Result<FitReport> {
+        check_input(PLACE, phi, self.input_dim)?;
         let a = self.discrete(actions)?;
         weights.check(PLACE, a.len())?;
         if phi.nrows() != a.len() {

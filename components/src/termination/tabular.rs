@@ -4,7 +4,8 @@
 //! n0_s = Σ w_t (1 − y_t) and β_s = (n1_s + c) / (n1_s + n0_s + 2c), c = `pseudo_count` (default
 //! 0.01 samples). A state with no weight keeps its probability. `init_prob` (default 0.5) is the
 //! initial value of every state (the termination prior of Fig. 7a). Parameters: the n
-//! probabilities.
+//! probabilities. `perturb(scale)` adds scale · N(0, 1) to the log-odds of every state (a state
+//! at exactly 0 or 1 stays there).
 
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::component::{
@@ -12,6 +13,8 @@ use optinf_framework::component::{
 };
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::Params;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
@@ -176,5 +179,16 @@ impl Termination for TabularTermination {
         } else {
             FitReport::closed_form()
         })
+    }
+
+    fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
+        for p in &mut self.probs {
+            let e: f64 = StandardNormal.sample(rng);
+            if *p > 0.0 && *p < 1.0 {
+                let z = (*p / (1.0 - *p)).ln() + scale * e;
+                *p = 1.0 / (1.0 + (-z).exp());
+            }
+        }
+        Ok(())
     }
 }

@@ -1,0 +1,164 @@
+//! `softmax` activation: multinomial logistic regression over features, π(o | s) ∝ exp(θ_oᵀφ(s))
+//! — the paper's "soft-max distribution based on a squared expansion of the state features"
+//! (Sect. 5.1), fitted to the weighted soft targets of Eq. 15.
+//!
+//! The last option is the reference class: θ_{K−1} ≡ 0, so the (K − 1) × d weights are the free
+//! parameters (see [`crate::glm`] for the objective, the L2 term and the Newton/IRLS solver). The
+//! map has no separate intercept: give it features with a constant column (`polynomial` has one;
+//! otherwise add a `bias` node). With one-hot (`tabular`) features and `l2 = 0` the fit is the
+//! closed-form weighted frequency n_s(o) / n_s of every state.
+//!
+//! Fit: maximise Σ_t w̃_t Σ_o target_t(o) log π(o | s_t) − (λ/2)‖θ‖², w̃ the weights rescaled to
+//! their mass (λ = `l2` in samples, default 0.01), warm-started from the current weights. Zero
+//! total weight keeps the parameters.
+//!
+//! Parameters (for damping): the (K − 1) × d weights, option-major. Mixing natural parameters,
+//! θ̃ = α θ_new + (1 − α) θ_old, mixes the distributions geometrically:
+//! π̃(o|s) ∝ π_new(o|s)^α π_old(o|s)^{1−α}.
+//!
+//! `perturb(scale)` adds scale · N(0, 1) to every weight (logit units).
+//!
+//! Spec: `{"type": "softmax", "features": node, "l2": 0.01, "max_iterations": 100,
+//! "tolerance": 1e-12, "weights": [[...], ...]}` (`weights`: K − 1 rows of d, as saved).
+
+use nalgebra::DMatrix;
+use optinf_framework::component::{
+    Activation, ComponentContext, FitReport, Parametric, SampleWeights,
+};
+use optinf_framework::error::{Result, SpecError};
+use optinf_framework::registry::Params;
+use rand::Rng;
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use crate::glm::{
+    Multinomial, SolverSettings, check_targets, default_l2, default_max_iterations,
+    default_tolerance,
+};
+use crate::util::check_input;
+
+const PLACE: &str = "softmax activation";
+
+/// A multinomial-logit activation policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SoftmaxActivation {
+    model: Multinomial,
+    solver: SolverSettings,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Settings {
+    #[serde(default = "default_l2")]
+    l2: f64,
+    #[serde(default = "default_max_iterations")]
+    max_iterations: usize,
+    #[serde(default = "default_tolerance")]
+    tolerance: f64,
+    #[serde(default)]
+    weights: Option<Vec<Vec<f64>>>,
+}
+
+impl SoftmaxActivation {
+    /// Uniform over `options` options on features of width `dim`.
+    pub fn uniform(options: usize, dim: usize, solver: SolverSettings) -> Self {
+        SoftmaxActivation {
+            model: Multinomial::zeros(options, dim),
+            solver,
+        }
+    }
+
+    /// The underlying multinomial logit (weights, objective and gradient).
+    pub fn model(&self) -> &Multinomial {
+        &self.model
+    }
+
+    /// The solver settings.
+    pub fn solver(&self) -> &SolverSettings {
+        &self.solver
+    }
+
+    /// The registry factory.
+    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
+        let s: Settings = params.parse()?;
+        let solver = SolverSettings {
+            l2: s.l2,
+            max_iterations: s.max_iterations,
+            tolerance: s.tolerance,
+        };
+        solver.validate(&ctx.place, params.kind())?;
+        let d = ctx.input_space.dim();
+        let k = ctx.options;
+        let mut a = SoftmaxActivation::uniform(k, d, solver);
+        if let Some(rows) = s.weights {
+            a.model = Multinomial::from_rows(k, d, &rows)
+                .filter(|m| m.weights().iter().all(|v| v.is_finite()))
+                .ok_or_else(|| SpecError::InvalidParams {
+                    place: ctx.place.clone(),
+                    kind: params.kind().to_string(),
+                    message: format!(
+                        "`weights` must be {} rows (options 0..K−1; the last option is the reference) of {d} finite numbers (the width of node `{}`)",
+                        k.saturating_sub(1),
+                        ctx.input_node
+                    ),
+                })?;
+        }
+        Ok(Box::new(a))
+    }
+}
+
+impl Parametric for SoftmaxActivation {
+    fn kind(&self) -> &str {
+        "softmax"
+    }
+
+    fn to_spec(&self) -> Value {
+        json!({
+            "l2": self.solver.l2,
+            "max_iterations": self.solver.max_iterations,
+            "tolerance": self.solver.tolerance,
+            "weights": self.model.rows(),
+        })
+    }
+
+    fn parameters(&self) -> Vec<f64> {
+        self.model.flat()
+    }
+
+    fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
+        self.model.set_flat(PLACE, parameters)
+    }
+}
+
+impl Activation for SoftmaxActivation {
+    fn options(&self) -> usize {
+        self.model.classes()
+    }
+
+    fn input_dim(&self) -> usize {
+        self.model.dim()
+    }
+
+    fn log_probs(&self, phi: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+        check_input(PLACE, phi, self.model.dim())?;
+        Ok(self.model.log_probs(phi))
+    }
+
+    fn fit(
+        &mut self,
+        phi: &DMatrix<f64>,
+        targets: &DMatrix<f64>,
+        weights: SampleWeights<'_>,
+    ) -> Result<FitReport> {
+        check_input(PLACE, phi, self.model.dim())?;
+        weights.check(PLACE, phi.nrows())?;
+        check_targets(PLACE, targets, phi.nrows(), self.model.classes(), &weights)?;
+        let w = weights.normalized();
+        Ok(self.model.fit(phi, targets, &w, &self.solver))
+    }
+
+    fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
+        self.model.perturb(rng, scale);
+        Ok(())
+    }
+}

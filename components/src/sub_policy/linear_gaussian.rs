@@ -1,0 +1,506 @@
+//! `linear_gaussian` sub-policy: a ~ N(W φ(s), Σ) on a `Box(d_a)` action space — the paper's
+//! linear-Gaussian sub-policies, "linear controllers" on the state plus a constant offset
+//! (Sect. 2.2.2, 5.1, 5.3), fitted by weighted maximum likelihood (Eq. 16).
+//!
+//! # Fit (closed form)
+//! With the weights w̃_t rescaled to their mass ([`SampleWeights::normalized`]):
+//!
+//! ```text
+//! Wᵀ = (Σ_t w̃_t φ_t φ_tᵀ + ρ I)⁻¹ Σ_t w̃_t φ_t a_tᵀ                (weighted ridge least squares)
+//! Σ  = Σ_t w̃_t r_t r_tᵀ / Σ_t w̃_t,   r_t = a_t − W φ_t             (weighted ML covariance)
+//! ```
+//!
+//! ρ = `ridge` (default 1e-6) is measured in samples, so scaling all weights changes nothing; it
+//! acts on every feature, the constant one included. If the regularised normal matrix is still
+//! singular (ρ = 0 and a feature without data) the minimum-norm least-squares solution is used.
+//! `"covariance": "diagonal"` keeps only the diagonal of Σ. The variance floor `min_std` (default
+//! 1e-3, in action units) then raises every eigenvalue of Σ (every variance when diagonal) below
+//! `min_std²` to `min_std²` — the closest covariance that respects the floor, and the constrained
+//! maximum of the Gaussian likelihood. Zero total weight keeps the parameters.
+//!
+//! # Parameters and damping
+//! `parameters()` is W row by row (d_a × d) followed by Σ row by row (d_a², full) or the d_a
+//! variances (diagonal). Damping mixes both plainly: W̃ = α W_new + (1 − α) W_old and
+//! Σ̃ = α Σ_new + (1 − α) Σ_old — a convex mixture of covariances that respect the floor respects
+//! it too. (It is not the moment-matched mixture of the two Gaussians.)
+//!
+//! `perturb(scale)` adds scale · √Σ_jj · N(0, 1) to every entry of row j of W: a mean shift of
+//! about `scale` standard deviations per unit of feature. Σ is kept.
+//!
+//! Spec: `{"type": "linear_gaussian", "features": node, "covariance": "full", "ridge": 1e-6,
+//! "min_std": 1e-3, "init_std": 1.0, "weights": [[...]], "cov": [[...]]}` (`weights`: d_a rows
+//! of d; `cov`: d_a rows of d_a, symmetric positive definite; both as saved). Unfitted, W = 0 and
+//! Σ = init_std² I.
+
+use std::f64::consts::PI;
+
+use nalgebra::{DMatrix, DVector};
+use optinf_framework::component::{
+    ComponentContext, FitReport, Parametric, SampleWeights, SubPolicy,
+};
+use optinf_framework::data::{Action, Actions};
+use optinf_framework::error::{Error, Result, SpecError};
+use optinf_framework::registry::Params;
+use optinf_framework::space::Space;
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+use crate::util::{check_input, check_row};
+
+const PLACE: &str = "linear_gaussian sub-policy";
+
+/// Full or diagonal covariance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CovarianceKind {
+    /// A full d_a × d_a covariance.
+    #[default]
+    Full,
+    /// Independent action dimensions.
+    Diagonal,
+}
+
+/// A linear-Gaussian sub-policy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearGaussian {
+    covariance: CovarianceKind,
+    ridge: f64,
+    min_std: f64,
+    init_std: f64,
+    /// d_a × d.
+    weights: DMatrix<f64>,
+    /// d_a × d_a.
+    cov: DMatrix<f64>,
+    /// Lower Cholesky factor of `cov`.
+    chol: DMatrix<f64>,
+    /// log |2π Σ|.
+    log_norm: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Settings {
+    #[serde(default)]
+    covariance: CovarianceKind,
+    #[serde(default = "default_ridge")]
+    ridge: f64,
+    #[serde(default = "default_min_std")]
+    min_std: f64,
+    #[serde(default = "default_init_std")]
+    init_std: f64,
+    #[serde(default)]
+    weights: Option<Vec<Vec<f64>>>,
+    #[serde(default)]
+    cov: Option<Vec<Vec<f64>>>,
+}
+
+fn default_ridge() -> f64 {
+    1e-6
+}
+fn default_min_std() -> f64 {
+    1e-3
+}
+fn default_init_std() -> f64 {
+    1.0
+}
+
+impl LinearGaussian {
+    /// W = 0, Σ = init_std² I, for `actions` action dimensions and `dim` features.
+    pub fn new(
+        actions: usize,
+        dim: usize,
+        covariance: CovarianceKind,
+        ridge: f64,
+        min_std: f64,
+        init_std: f64,
+    ) -> Self {
+        let cov = DMatrix::identity(actions, actions) * (init_std * init_std);
+        let mut g = LinearGaussian {
+            covariance,
+            ridge,
+            min_std,
+            init_std,
+            weights: DMatrix::zeros(actions, dim),
+            cov: cov.clone(),
+            chol: cov.clone(),
+            log_norm: 0.0,
+        };
+        // init_std > 0 (checked by the factory) makes the identity multiple positive definite.
+        let _ = g.set_cov(cov);
+        g
+    }
+
+    /// The mean weights W (d_a × d).
+    pub fn weights(&self) -> &DMatrix<f64> {
+        &self.weights
+    }
+
+    /// The covariance Σ.
+    pub fn cov(&self) -> &DMatrix<f64> {
+        &self.cov
+    }
+
+    /// Installs a symmetric positive definite covariance (symmetrised first).
+    fn set_cov(&mut self, cov: DMatrix<f64>) -> Result<()> {
+        let sym = (&cov + cov.transpose()) * 0.5;
+        let chol = sym.clone().cholesky().ok_or_else(|| {
+            Error::numerical(PLACE, "the covariance is not positive definite".to_string())
+        })?;
+        let l = chol.l();
+        let d = sym.nrows() as f64;
+        let log_det: f64 = 2.0 * l.diagonal().iter().map(|v| v.ln()).sum::<f64>();
+        self.log_norm = d * (2.0 * PI).ln() + log_det;
+        self.cov = sym;
+        self.chol = l;
+        Ok(())
+    }
+
+    /// The registry factory.
+    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn SubPolicy>> {
+        let s: Settings = params.parse()?;
+        let da = match ctx.action_space {
+            Space::Box { ref low, .. } => low.len(),
+            ref other => {
+                return Err(SpecError::SpaceMismatch {
+                    place: ctx.place.clone(),
+                    message: format!(
+                        "a linear_gaussian sub-policy needs a Box action space, but the actions are {}; use categorical or softmax for discrete actions",
+                        other.describe()
+                    ),
+                }
+                .into());
+            }
+        };
+        let bad = |message: String| -> Error {
+            SpecError::InvalidParams {
+                place: ctx.place.clone(),
+                kind: params.kind().to_string(),
+                message,
+            }
+            .into()
+        };
+        if !(s.ridge.is_finite() && s.ridge >= 0.0) {
+            return Err(bad(format!(
+                "`ridge` {} must be a finite number ≥ 0",
+                s.ridge
+            )));
+        }
+        if !(s.min_std.is_finite() && s.min_std > 0.0) {
+            return Err(bad(format!(
+                "`min_std` {} must be a finite number > 0",
+                s.min_std
+            )));
+        }
+        if !(s.init_std.is_finite() && s.init_std >= s.min_std) {
+            return Err(bad(format!(
+                "`init_std` {} must be finite and at least `min_std` ({})",
+                s.init_std, s.min_std
+            )));
+        }
+        let d = ctx.input_space.dim();
+        let mut g = LinearGaussian::new(da, d, s.covariance, s.ridge, s.min_std, s.init_std);
+        if let Some(w) = s.weights {
+            if w.len() != da
+                || w.iter()
+                    .any(|r| r.len() != d || r.iter().any(|v| !v.is_finite()))
+            {
+                return Err(bad(format!(
+                    "`weights` must be {da} rows (one per action dimension) of {d} finite numbers (the width of node `{}`)",
+                    ctx.input_node
+                )));
+            }
+            g.weights = DMatrix::from_fn(da, d, |i, j| w[i][j]);
+        }
+        if let Some(c) = s.cov {
+            if c.len() != da
+                || c.iter()
+                    .any(|r| r.len() != da || r.iter().any(|v| !v.is_finite()))
+            {
+                return Err(bad(format!(
+                    "`cov` must be {da} rows of {da} finite numbers"
+                )));
+            }
+            let m = DMatrix::from_fn(da, da, |i, j| c[i][j]);
+            for i in 0..da {
+                for j in 0..da {
+                    let scale = (m[(i, i)].abs() * m[(j, j)].abs()).sqrt().max(1e-300);
+                    if (m[(i, j)] - m[(j, i)]).abs() > 1e-9 * scale {
+                        return Err(bad(format!(
+                            "`cov` is not symmetric at ({i}, {j}): {} vs {}",
+                            m[(i, j)],
+                            m[(j, i)]
+                        )));
+                    }
+                    if i != j && s.covariance == CovarianceKind::Diagonal && m[(i, j)] != 0.0 {
+                        return Err(bad(format!(
+                            "`cov` has the off-diagonal entry ({i}, {j}) = {} but \"covariance\" is \"diagonal\"",
+                            m[(i, j)]
+                        )));
+                    }
+                }
+            }
+            g.set_cov(m)
+                .map_err(|_| bad("`cov` is not positive definite".into()))?;
+        }
+        Ok(Box::new(g))
+    }
+
+    fn continuous<'a>(&self, actions: &'a Actions, rows: usize) -> Result<&'a DMatrix<f64>> {
+        match actions {
+            Actions::Continuous(m) => {
+                if m.ncols() != self.weights.nrows() {
+                    return Err(Error::input(
+                        PLACE,
+                        format!(
+                            "actions have width {}, expected {}",
+                            m.ncols(),
+                            self.weights.nrows()
+                        ),
+                    ));
+                }
+                if m.nrows() != rows {
+                    return Err(Error::input(
+                        PLACE,
+                        format!("{} actions for {rows} feature rows", m.nrows()),
+                    ));
+                }
+                if let Some(i) = m.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::input(
+                        PLACE,
+                        format!(
+                            "action row {} is not finite ({}); actions must be finite",
+                            i % rows.max(1),
+                            m[i]
+                        ),
+                    ));
+                }
+                Ok(m)
+            }
+            Actions::Discrete(_) => Err(Error::input(
+                PLACE,
+                "expects continuous actions, got discrete ones",
+            )),
+        }
+    }
+
+    /// The floored covariance of the weighted residual scatter `s` (see the module docs).
+    fn floored(&self, mut s: DMatrix<f64>) -> DMatrix<f64> {
+        let floor = self.min_std * self.min_std;
+        let da = s.nrows();
+        match self.covariance {
+            CovarianceKind::Diagonal => {
+                for i in 0..da {
+                    for j in 0..da {
+                        if i != j {
+                            s[(i, j)] = 0.0;
+                        }
+                    }
+                    s[(i, i)] = s[(i, i)].max(floor);
+                }
+                s
+            }
+            CovarianceKind::Full => {
+                let s = (&s + s.transpose()) * 0.5;
+                let eig = s.clone().symmetric_eigen();
+                if eig.eigenvalues.iter().all(|l| *l >= floor) {
+                    return s;
+                }
+                let lam = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(floor)));
+                let m = &eig.eigenvectors * lam * eig.eigenvectors.transpose();
+                (&m + m.transpose()) * 0.5
+            }
+        }
+    }
+}
+
+impl Parametric for LinearGaussian {
+    fn kind(&self) -> &str {
+        "linear_gaussian"
+    }
+
+    fn to_spec(&self) -> Value {
+        let rows = |m: &DMatrix<f64>| -> Vec<Vec<f64>> {
+            (0..m.nrows())
+                .map(|i| m.row(i).iter().copied().collect())
+                .collect()
+        };
+        json!({
+            "covariance": self.covariance,
+            "ridge": self.ridge,
+            "min_std": self.min_std,
+            "init_std": self.init_std,
+            "weights": rows(&self.weights),
+            "cov": rows(&self.cov),
+        })
+    }
+
+    fn parameters(&self) -> Vec<f64> {
+        let (da, d) = self.weights.shape();
+        let mut p = Vec::with_capacity(da * d + da * da);
+        for i in 0..da {
+            p.extend(self.weights.row(i).iter());
+        }
+        match self.covariance {
+            CovarianceKind::Full => {
+                for i in 0..da {
+                    p.extend(self.cov.row(i).iter());
+                }
+            }
+            CovarianceKind::Diagonal => p.extend(self.cov.diagonal().iter()),
+        }
+        p
+    }
+
+    fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
+        let (da, d) = self.weights.shape();
+        let nc = match self.covariance {
+            CovarianceKind::Full => da * da,
+            CovarianceKind::Diagonal => da,
+        };
+        if parameters.len() != da * d + nc {
+            return Err(Error::input(
+                PLACE,
+                format!(
+                    "{} parameters given, expected {} (W: {da}×{d}, covariance: {nc})",
+                    parameters.len(),
+                    da * d + nc
+                ),
+            ));
+        }
+        if let Some(i) = parameters.iter().position(|v| !v.is_finite()) {
+            return Err(Error::input(
+                PLACE,
+                format!(
+                    "parameter {i} is {}; parameters must be finite",
+                    parameters[i]
+                ),
+            ));
+        }
+        let w = DMatrix::from_row_slice(da, d, &parameters[..da * d]);
+        let c = match self.covariance {
+            CovarianceKind::Full => DMatrix::from_row_slice(da, da, &parameters[da * d..]),
+            CovarianceKind::Diagonal => {
+                DMatrix::from_diagonal(&DVector::from_column_slice(&parameters[da * d..]))
+            }
+        };
+        let mut next = self.clone();
+        next.weights = w;
+        next.set_cov(c).map_err(|_| {
+            Error::input(PLACE, "the covariance parameters are not positive definite")
+        })?;
+        *self = next;
+        Ok(())
+    }
+}
+
+impl SubPolicy for LinearGaussian {
+    fn input_dim(&self) -> usize {
+        self.weights.ncols()
+    }
+
+    /// log N(a_t; W φ_t, Σ) = −½ r_tᵀ Σ⁻¹ r_t − ½ log |2π Σ|, r_t = a_t − W φ_t.
+    fn log_prob(&self, phi: &DMatrix<f64>, actions: &Actions) -> Result<DVector<f64>> {
+        check_input(PLACE, phi, self.input_dim())?;
+        let a = self.continuous(actions, phi.nrows())?;
+        let r = a - phi * self.weights.transpose(); // T × d_a
+        let z = self
+            .chol
+            .solve_lower_triangular(&r.transpose())
+            .ok_or_else(|| Error::numerical(PLACE, "singular covariance factor"))?;
+        Ok(DVector::from_iterator(
+            phi.nrows(),
+            z.column_iter()
+                .map(|c| -0.5 * (c.norm_squared() + self.log_norm)),
+        ))
+    }
+
+    fn sample(&self, phi_row: &[f64], rng: &mut dyn Rng) -> Result<Action> {
+        let mean = self.mean(phi_row)?;
+        let e = DVector::from_fn(self.weights.nrows(), |_, _| {
+            let v: f64 = StandardNormal.sample(rng);
+            v
+        });
+        Ok(Action::Continuous(
+            (mean + &self.chol * e).iter().copied().collect(),
+        ))
+    }
+
+    fn mean_action(&self, phi_row: &[f64]) -> Result<Action> {
+        Ok(Action::Continuous(
+            self.mean(phi_row)?.iter().copied().collect(),
+        ))
+    }
+
+    fn fit(
+        &mut self,
+        phi: &DMatrix<f64>,
+        actions: &Actions,
+        weights: SampleWeights<'_>,
+    ) -> Result<FitReport> {
+        check_input(PLACE, phi, self.input_dim())?;
+        let a = self.continuous(actions, phi.nrows())?;
+        weights.check(PLACE, phi.nrows())?;
+        let w = weights.normalized();
+        let total: f64 = w.iter().sum();
+        if total <= 0.0 {
+            return Ok(FitReport::kept());
+        }
+        let (n, d) = phi.shape();
+        let mut xw = phi.clone();
+        for t in 0..n {
+            xw.row_mut(t).scale_mut(w[t]);
+        }
+        let mut normal = phi.transpose() * &xw;
+        for j in 0..d {
+            normal[(j, j)] += self.ridge;
+        }
+        let rhs = xw.transpose() * a; // d × d_a
+        let wt = match normal.clone().cholesky() {
+            Some(c) => c.solve(&rhs),
+            None => normal
+                .svd(true, true)
+                .solve(&rhs, 1e-12)
+                .map_err(|e| Error::numerical(PLACE, format!("least squares failed: {e}")))?,
+        };
+        let r = a - phi * &wt;
+        let mut rw = r.clone();
+        for t in 0..n {
+            rw.row_mut(t).scale_mut(w[t]);
+        }
+        let scatter = (r.transpose() * rw) / total;
+        let cov = self.floored(scatter);
+        let mut next = self.clone();
+        next.weights = wt.transpose();
+        next.set_cov(cov)?;
+        *self = next;
+        let lp = self.log_prob(phi, actions)?;
+        let objective = lp.iter().zip(&w).map(|(l, w)| l * w).sum();
+        Ok(FitReport {
+            iterations: 0,
+            converged: true,
+            objective: Some(objective),
+            kept_parameters: false,
+        })
+    }
+
+    fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
+        let (da, d) = self.weights.shape();
+        for i in 0..da {
+            let sd = self.cov[(i, i)].sqrt();
+            for j in 0..d {
+                let e: f64 = StandardNormal.sample(rng);
+                self.weights[(i, j)] += scale * sd * e;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl LinearGaussian {
+    fn mean(&self, phi_row: &[f64]) -> Result<DVector<f64>> {
+        check_row(PLACE, phi_row, self.input_dim())?;
+        Ok(&self.weights * DVector::from_column_slice(phi_row))
+    }
+}
