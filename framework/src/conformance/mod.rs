@@ -1,4 +1,21 @@
 //! The conformance kit (DESIGN §7): the checks every component kind, environment and weighter —
 //! built-in or plugin — must pass. Public, so that plugin authors run it from their own tests.
 //!
-//! (Filled by issue 3 for components and issue 4 for environments; issue 5 adds weighters.)
+//! * [`component`]: feature maps, activations, terminations, sub-policies
+//!   ([`check_feature_map`], [`check_activation`], [`check_termination`], [`check_sub_policy`])
+//!   and the [`conformance_tests!`](crate::conformance_tests) macro;
+//! * [`report`]: the [`ConformanceReport`] every check function returns;
+//! * [`stats`]: the thresholds of the statistical checks.
+//!
+//! (Issue 4 adds environments; issue 5 adds weighters.)
+
+pub mod component;
+pub mod report;
+pub mod stats;
+
+pub use component::{
+    KitOptions, assert_send_sync, check_activation, check_activation_with, check_feature_map,
+    check_feature_map_with, check_sub_policy, check_sub_policy_with, check_termination,
+    check_termination_with, component_context, feature_context, random_rows,
+};
+pub use report::{Check, ConformanceReport};
