@@ -29,7 +29,8 @@
 //! generalised EM step). When H is singular (λ = 0 and a class or a feature without data) a
 //! multiple of the identity is added until its Cholesky factor exists (Levenberg). The fit stops
 //! when the Newton decrement gᵀH⁻¹g / 2 — the predicted gain still available — is at most
-//! `tolerance · max(1, mass)`, or after `max_iterations` steps.
+//! `tolerance · max(1, mass)` (after taking that last small step, which squares the remaining
+//! error), or after `max_iterations` steps.
 
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::component::{FitReport, SampleWeights};
@@ -370,20 +371,23 @@ impl Multinomial {
                 break;
             }
             if decrement / 2.0 <= threshold {
+                // Take the last, tiny Newton step too: the parameter error then falls from
+                // O(√decrement) to O(decrement) (quadratic convergence). Its gain is below the
+                // rounding of J, so it is accepted unless J drops by more than rounding.
+                let trial = self.stepped(&step, 1.0);
+                let value = Self::objective_with(&trial, self.classes, phi, targets, weights, l2);
+                if value.is_finite() && value >= objective - 1e-12 * objective.abs().max(1.0) {
+                    self.weights = trial;
+                    objective = value;
+                }
                 converged = true;
                 break;
             }
             iterations += 1;
-            let (r, d) = self.weights.shape();
             let mut t = 1.0;
             let mut accepted = false;
             while t > 1e-12 {
-                let mut trial = self.weights.clone();
-                for o in 0..r {
-                    for j in 0..d {
-                        trial[(o, j)] += t * step[o * d + j];
-                    }
-                }
+                let trial = self.stepped(&step, t);
                 let value = Self::objective_with(&trial, self.classes, phi, targets, weights, l2);
                 if value.is_finite() && value >= objective + 1e-4 * t * decrement {
                     self.weights = trial;
@@ -405,6 +409,20 @@ impl Multinomial {
             objective: Some(objective),
             kept_parameters: false,
         }
+    }
+}
+
+impl Multinomial {
+    /// The weights moved by `t` times the class-major `step`.
+    fn stepped(&self, step: &DVector<f64>, t: f64) -> DMatrix<f64> {
+        let (r, d) = self.weights.shape();
+        let mut trial = self.weights.clone();
+        for o in 0..r {
+            for j in 0..d {
+                trial[(o, j)] += t * step[o * d + j];
+            }
+        }
+        trial
     }
 }
 
