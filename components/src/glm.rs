@@ -156,7 +156,7 @@ impl Multinomial {
             .collect()
     }
 
-    /// The weights flattened class-major: entry `o * d + j` is θ_o[j].
+    /// The weights flattened class-major: entry `o * d + j` is weight j of class o.
     pub fn flat(&self) -> Vec<f64> {
         self.rows().into_iter().flatten().collect()
     }

@@ -2,6 +2,10 @@
 //! fail the check that guards that contract, with a message that says what was expected — and
 //! pass the checks they do not break.
 
+// Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
+// allow-unwrap-in-tests covers only #[test] functions).
+#![allow(clippy::unwrap_used)]
+
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use nalgebra::{DMatrix, DVector};

@@ -1,6 +1,10 @@
 //! Every built-in kind passes the framework's conformance kit (issue 3), run through the public
 //! macro exactly as a plugin author would.
 
+// Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
+// allow-unwrap-in-tests covers only #[test] functions).
+#![allow(clippy::unwrap_used)]
+
 use optinf_framework::Registry;
 use optinf_framework::conformance::{component_context, feature_context};
 use optinf_framework::space::Space;

@@ -4,6 +4,10 @@
 //! environment. EM must recover both sub-policies (up to permutation) and never lower the
 //! log-likelihood.
 
+// Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
+// allow-unwrap-in-tests covers only #[test] functions).
+#![allow(clippy::unwrap_used)]
+
 use nalgebra::DMatrix;
 use optinf_framework::data::{Action, Dataset};
 use optinf_framework::em::{PreparedData, Silent, e_step, initialize, m_step, run_em};

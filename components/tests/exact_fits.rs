@@ -2,6 +2,12 @@
 //! Newton/IRLS against a brute-force (central-difference) gradient and known optima, and the
 //! softmax and logistic fits on one-hot features against closed-form weighted counts.
 
+// Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
+// allow-unwrap-in-tests covers only #[test] functions).
+#![allow(clippy::unwrap_used)]
+// The reference computations index several arrays at once, spelling out the sums they check.
+#![allow(clippy::needless_range_loop)]
+
 use nalgebra::{DMatrix, DVector};
 use optinf_components::glm::SolverSettings;
 use optinf_components::{

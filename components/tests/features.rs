@@ -1,6 +1,10 @@
 //! Feature maps on hand-computed values: the exact count and order of the polynomial and Fourier
 //! features, the periodic, bias and concat layouts, and the spec errors for unbounded inputs.
 
+// Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
+// allow-unwrap-in-tests covers only #[test] functions).
+#![allow(clippy::unwrap_used)]
+
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 

@@ -12,6 +12,10 @@
 //! Five standard errors: a correct fit fails a given coordinate with probability 5.7e-7; seeds
 //! are fixed, so the verdict is reproducible.
 
+// Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
+// allow-unwrap-in-tests covers only #[test] functions).
+#![allow(clippy::unwrap_used)]
+
 use nalgebra::{DMatrix, DVector};
 use optinf_components::glm::SolverSettings;
 use optinf_components::{CovarianceKind, LinearGaussian, LogisticTermination, SoftmaxActivation};
@@ -114,8 +118,8 @@ fn linear_gaussian_diagonal_recovers_each_variance() {
         SampleWeights::new(&vec![1.0; N]),
     )
     .unwrap();
-    for j in 0..2 {
-        let v = sd[j] * sd[j];
+    for (j, s) in sd.iter().enumerate() {
+        let v = s * s;
         // Var(σ̂²) = 2σ⁴/N for a Gaussian; bias −(d/N)σ².
         let tol = Z * (2.0 / N as f64).sqrt() * v + 3.0 / N as f64 * v;
         let err = (g.cov()[(j, j)] - v).abs();

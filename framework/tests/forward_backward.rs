@@ -37,7 +37,7 @@ fn random_tables(
             };
         }
     }
-    OptionTables::new(t_len, k, log_lik, act, term).unwrap()
+    OptionTables::new(t_len, k, log_lik, act, term).expect("random tables are valid")
 }
 
 /// The joint probability of one latent path, straight from Eqs. 1 and 4.

@@ -447,10 +447,10 @@ impl SubPolicy for LinearGaussian {
         if total <= 0.0 {
             return Ok(FitReport::kept());
         }
-        let (n, d) = phi.shape();
+        let d = phi.ncols();
         let mut xw = phi.clone();
-        for t in 0..n {
-            xw.row_mut(t).scale_mut(w[t]);
+        for (t, wt) in w.iter().enumerate() {
+            xw.row_mut(t).scale_mut(*wt);
         }
         let mut normal = phi.transpose() * &xw;
         for j in 0..d {
@@ -466,8 +466,8 @@ impl SubPolicy for LinearGaussian {
         };
         let r = a - phi * &wt;
         let mut rw = r.clone();
-        for t in 0..n {
-            rw.row_mut(t).scale_mut(w[t]);
+        for (t, wt) in w.iter().enumerate() {
+            rw.row_mut(t).scale_mut(*wt);
         }
         let scatter = (r.transpose() * rw) / total;
         let cov = self.floored(scatter);

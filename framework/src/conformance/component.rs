@@ -615,11 +615,16 @@ fn learned_checks<F: Family>(
     });
 }
 
+/// Bad-input probes: a description and a call that returns `Ok(true)` when it gave an error.
+type Probes<'a> = Vec<(&'static str, Box<dyn FnOnce() -> Result<bool, String> + 'a>)>;
+
+/// True when `x` is a number no farther than `tol` from zero.
+fn within(x: f64, tol: f64) -> bool {
+    x.abs() <= tol
+}
+
 /// Runs the probes of `bad_input`: each must return `Err`.
-fn bad_input(
-    report: &mut ConformanceReport,
-    probes: Vec<(&str, Box<dyn FnOnce() -> Result<bool, String> + '_>)>,
-) {
+fn bad_input(report: &mut ConformanceReport, probes: Probes<'_>) {
     run(report, "bad_input", || {
         let mut problems = Vec::new();
         let total = probes.len();
@@ -916,7 +921,7 @@ pub fn check_activation_with(
     let n = x.nrows();
     let fresh = || perturbed(&f, &kit, stream::PERTURB);
     let ones = vec![1.0; n];
-    let mut probes: Vec<(&str, Box<dyn FnOnce() -> Result<bool, String> + '_>)> = Vec::new();
+    let mut probes: Probes<'_> = Vec::new();
     probes.push((
         "log_probs with a NaN feature",
         Box::new(|| is_err(fresh()?.log_probs(&with_nan(&x)))),
@@ -1162,7 +1167,7 @@ pub fn check_termination_with(
     let d = x.ncols();
     let fresh = || perturbed(&f, &kit, stream::PERTURB);
     let ones = vec![1.0; n];
-    let mut probes: Vec<(&str, Box<dyn FnOnce() -> Result<bool, String> + '_>)> = Vec::new();
+    let mut probes: Probes<'_> = Vec::new();
     probes.push((
         "prob_terminate with a NaN feature",
         Box::new(|| is_err(fresh()?.prob_terminate(&with_nan(&x)))),
@@ -1546,7 +1551,7 @@ pub fn check_sub_policy_with(
             Actions::Continuous(m)
         }
     };
-    let mut probes: Vec<(&str, Box<dyn FnOnce() -> Result<bool, String> + '_>)> = Vec::new();
+    let mut probes: Probes<'_> = Vec::new();
     probes.push((
         "log_prob with a NaN feature",
         Box::new(|| is_err(fresh()?.log_prob(&with_nan(&x), a))),
@@ -1761,7 +1766,7 @@ fn sampling_continuous(
     for k in 0..da {
         let g: Vec<f64> = (0..draws).map(|i| score(i, k)).collect();
         let (m, se) = mean_se(&g);
-        if !(m.abs() <= Z * se + 1e-6) {
+        if !within(m, Z * se + 1e-6) {
             return Err(format!(
                 "E[∂ log p/∂a_{k}] over {draws} draws is {m:.4}; expected 0 within 5 standard errors ({:.2e}): sample does not draw from the density of log_prob",
                 Z * se
@@ -1773,7 +1778,7 @@ fn sampling_continuous(
                 .collect();
             let (m, se) = mean_se(&v);
             let target = if j == k { -1.0 } else { 0.0 };
-            if !((m - target).abs() <= Z * se + 1e-6) {
+            if !within(m - target, Z * se + 1e-6) {
                 return Err(format!(
                     "E[(a_{j} − μ_{j}) ∂ log p/∂a_{k}] over {draws} draws is {m:.4}; expected {target} within 5 standard errors ({:.2e}) (Stein's identity): the spread of the samples does not match the density",
                     Z * se
@@ -1819,7 +1824,7 @@ fn sampling_continuous(
     })?;
     let w: Vec<f64> = (0..draws).map(|i| (lp[i] - log_q[i]).exp()).collect();
     let (z, se) = mean_se(&w);
-    if !((z - 1.0).abs() <= Z * se + 1e-3) {
+    if !within(z - 1.0, Z * se + 1e-3) {
         return Err(format!(
             "the density integrates to {z:.4} (importance sampling, {draws} draws); expected 1 within 5 standard errors ({:.2e}) + 1e-3",
             Z * se
@@ -1992,7 +1997,7 @@ pub fn check_feature_map_with(
         Ok("two builds and two calls give bit-identical outputs".into())
     });
     let d = x.ncols();
-    let mut probes: Vec<(&str, Box<dyn FnOnce() -> Result<bool, String> + '_>)> = Vec::new();
+    let mut probes: Probes<'_> = Vec::new();
     probes.push((
         "transform with a NaN input",
         Box::new(|| is_err(base.transform(&with_nan(&x)))),
