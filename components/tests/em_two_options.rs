@@ -241,6 +241,22 @@ fn em_recovers_both_linear_gaussian_sub_policies_and_never_lowers_the_likelihood
         outcome.log_likelihood()
     );
     assert_sub_policies_recovered(&model, &states);
+
+    // The fitted model saved as JSON text and loaded back gives bit-identical tables.
+    let text = model.to_json_string();
+    let saved = OptionModel::parse_spec(&text, "saved model").unwrap();
+    let loaded = OptionModel::build(&saved, &registry, None, None).unwrap();
+    let (a, b) = (
+        PreparedData::new(&model, &data).unwrap(),
+        PreparedData::new(&loaded, &data).unwrap(),
+    );
+    let ta = optinf_framework::em::estep::tables(&model, &a).unwrap();
+    let tb = optinf_framework::em::estep::tables(&loaded, &b).unwrap();
+    assert_eq!(ta, tb, "tables differ after save and load");
+    assert_eq!(
+        e_step(&model, &a).unwrap().log_likelihood.to_bits(),
+        e_step(&loaded, &b).unwrap().log_likelihood.to_bits()
+    );
 }
 
 /// Σ over the activation and terminations of (λ/2)‖θ‖²: the log-prior the M-step adds.
