@@ -39,7 +39,7 @@ fn random_tables(
             };
         }
     }
-    OptionTables::new(t_len, k, log_lik, act, term).expect("valid random tables")
+    OptionTables::new(t_len, k, log_lik, act, term).expect("random tables are valid")
 }
 
 /// The joint probability of one latent path, straight from Eqs. 1 and 4.
