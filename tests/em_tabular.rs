@@ -98,6 +98,7 @@ fn em_never_lowers_the_log_likelihood() {
             tolerance: 0.0,
             damping: if case % 2 == 0 { 1.0 } else { 0.4 },
             min_option_mass: 0.0,
+            restarts: 1,
         };
         let out = run_em(&mut model, &data, None, &em, &mut Silent).unwrap();
         for w in out.history.windows(2) {
@@ -215,6 +216,7 @@ fn recover(truth: &Truth, seed: u64) {
         tolerance: 1e-10,
         damping: 1.0,
         min_option_mass: 1e-3,
+        restarts: 1,
     };
     let out = run_em(&mut model, &data, None, &em, &mut Silent).unwrap();
     // With K = 2 the likelihood is flat along the (β, η) direction that leaves β(1 − η) fixed, so

@@ -51,6 +51,7 @@ fn em() -> EmSpec {
         tolerance: 0.0,
         damping: 1.0,
         min_option_mass: 1e-3,
+        restarts: 1,
     }
 }
 

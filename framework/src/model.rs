@@ -26,6 +26,17 @@ pub struct Bound<C> {
     pub component: C,
 }
 
+/// The parameters of every component of a model (see [`OptionModel::snapshot`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelParameters {
+    /// The activation's parameters.
+    pub activation: Vec<f64>,
+    /// Each option's termination parameters.
+    pub terminations: Vec<Vec<f64>>,
+    /// Each option's sub-policy parameters.
+    pub sub_policies: Vec<Vec<f64>>,
+}
+
 /// The option model.
 #[derive(Debug)]
 pub struct OptionModel {
@@ -421,6 +432,42 @@ impl OptionModel {
     /// Mutable sub-policy of option `o`.
     pub fn sub_policy_mut(&mut self, o: usize) -> &mut dyn SubPolicy {
         self.sub_policies[o].component.as_mut()
+    }
+
+    /// Every component's parameters ([`crate::component::Parametric::parameters`]): activation,
+    /// then each option's termination and sub-policy.
+    pub fn snapshot(&self) -> ModelParameters {
+        ModelParameters {
+            activation: self.activation.component.parameters(),
+            terminations: self
+                .terminations
+                .iter()
+                .map(|b| b.component.parameters())
+                .collect(),
+            sub_policies: self
+                .sub_policies
+                .iter()
+                .map(|b| b.component.parameters())
+                .collect(),
+        }
+    }
+
+    /// Sets every component's parameters from a [`OptionModel::snapshot`] of this model.
+    pub fn restore(&mut self, p: &ModelParameters) -> Result<()> {
+        if p.terminations.len() != self.options || p.sub_policies.len() != self.options {
+            return Err(Error::input(
+                "restore",
+                "the snapshot is of a model with another number of options",
+            ));
+        }
+        self.activation.component.set_parameters(&p.activation)?;
+        for (b, v) in self.terminations.iter_mut().zip(&p.terminations) {
+            b.component.set_parameters(v)?;
+        }
+        for (b, v) in self.sub_policies.iter_mut().zip(&p.sub_policies) {
+            b.component.set_parameters(v)?;
+        }
+        Ok(())
     }
 
     /// Evaluates the feature graph on a batch of states.

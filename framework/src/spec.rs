@@ -142,6 +142,14 @@ pub struct EmSpec {
     /// its sub-policy and termination parameters.
     #[serde(default = "default_min_option_mass")]
     pub min_option_mass: f64,
+    /// Independent initialisations, each followed by EM; the run with the highest final
+    /// log-likelihood is kept (EM finds a local maximum; like `n_init` of a mixture model).
+    #[serde(default = "default_restarts")]
+    pub restarts: usize,
+}
+
+fn default_restarts() -> usize {
+    1
 }
 
 fn default_iterations() -> usize {
@@ -164,6 +172,7 @@ impl Default for EmSpec {
             tolerance: default_tolerance(),
             damping: default_damping(),
             min_option_mass: default_min_option_mass(),
+            restarts: default_restarts(),
         }
     }
 }
@@ -184,6 +193,12 @@ impl EmSpec {
                     "{} must be in (0, 1]; 1 means no damping, the paper uses 0.1 in its discrete experiments",
                     self.damping
                 ),
+            ));
+        }
+        if self.restarts == 0 {
+            return Err(SpecError::invalid(
+                "em.restarts",
+                "must be at least 1 (1: a single initialisation)",
             ));
         }
         if !(self.min_option_mass >= 0.0 && self.min_option_mass.is_finite()) {

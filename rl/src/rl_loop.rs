@@ -89,6 +89,7 @@ impl RlSettings {
             tolerance: 0.0,
             damping: self.damping,
             min_option_mass: self.min_option_mass,
+            restarts: 1,
         }
         .validate()
         .map_err(|e| match e {
@@ -227,6 +228,7 @@ pub fn run_rl(
         tolerance: 0.0,
         damping: settings.damping,
         min_option_mass: settings.min_option_mass,
+        restarts: 1,
     };
     let k = model.options();
     let mut recent: VecDeque<Vec<Trajectory>> = VecDeque::with_capacity(settings.reuse);

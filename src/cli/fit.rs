@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use optinf_framework::em::{IterationReport, initialize, run_em};
+use optinf_framework::em::{IterationReport, fit};
 use optinf_framework::{Dataset, Error, OptionModel};
 use serde_json::json;
 
@@ -29,7 +29,6 @@ pub fn run(
     let data = Dataset::read(data_path)?;
     let mut model = OptionModel::for_data(&spec, &registry, &data)?;
     let seed = seed.unwrap_or(spec.seed);
-    initialize(&mut model, Some(&data), &spec.init, seed)?;
     if !quiet {
         eprintln!(
             "fitting {} options to {} trajectories ({} steps) from {}",
@@ -58,7 +57,22 @@ pub fn run(
         }
         Ok(())
     };
-    let outcome = run_em(&mut model, &data, None, &spec.em, &mut observer)?;
+    if spec.em.restarts > 1 && !quiet {
+        eprintln!(
+            "{} restarts; the one with the highest log-likelihood is shown",
+            spec.em.restarts
+        );
+    }
+    let fitted = fit(
+        &mut model,
+        &data,
+        None,
+        &spec.init,
+        seed,
+        &spec.em,
+        &mut observer,
+    )?;
+    let outcome = fitted.best;
     model.set_fitted(json!({
         "data": data_path.display().to_string(),
         "seed": seed,
@@ -67,6 +81,8 @@ pub fn run(
         "converged": outcome.converged,
         "log_likelihood": outcome.log_likelihood(),
         "log_likelihood_history": outcome.history.iter().map(|r| r.log_likelihood).collect::<Vec<_>>(),
+        "restart": fitted.restart,
+        "restart_log_likelihoods": fitted.log_likelihoods,
     }));
     model.save(out, overwrite(force))?;
     if !quiet {

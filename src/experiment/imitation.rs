@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use optinf_framework::data::{Dataset, Trajectory};
-use optinf_framework::em::{IterationReport, initialize, run_em};
+use optinf_framework::em::{IterationReport, fit};
 use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::{EnvironmentContext, Registry, split_kind};
 use optinf_framework::{ModelSpec, OptionModel};
@@ -171,19 +171,21 @@ pub fn run_job(
             message: e.to_string(),
         })?;
     let mut model = OptionModel::for_data(&model_spec, registry, &demonstrations)?;
-    initialize(&mut model, Some(&demonstrations), &model_spec.init, seed)?;
     let mut history = Vec::new();
     let mut observer = |r: &IterationReport| -> Result<()> {
         history.push(r.clone());
         Ok(())
     };
-    let outcome = run_em(
+    let fitted = fit(
         &mut model,
         &demonstrations,
         None,
+        &model_spec.init,
+        seed,
         &model_spec.em,
         &mut observer,
     )?;
+    let outcome = fitted.best.clone();
     model.set_fitted(json!({
         "experiment": spec.name,
         "variant": variant,
@@ -191,6 +193,8 @@ pub fn run_job(
         "em_iterations": outcome.iterations(),
         "converged": outcome.converged,
         "log_likelihood": outcome.log_likelihood(),
+        "restart": fitted.restart,
+        "restart_log_likelihoods": fitted.log_likelihoods,
     }));
     let (evaluation, rollouts) = evaluate(
         &model,

@@ -262,7 +262,9 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
                     theta_omega(&[r.states()[(i, 0)], r.states()[(i, 1)], r.states()[(i, 2)]]).0
                 })
                 .collect();
+            // A segment that crosses θ = ±π (the wrap) is not drawn.
             let mut series: Vec<Series> = (1..r.len())
+                .filter(|i| (angle[*i] - angle[i - 1]).abs() < std::f64::consts::PI)
                 .map(|i| Series {
                     label: String::new(),
                     points: vec![((i - 1) as f64, angle[i - 1]), (i as f64, angle[i])],

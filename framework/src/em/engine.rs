@@ -84,6 +84,72 @@ fn relative_change(previous: f64, current: f64) -> f64 {
     (current - previous).abs() / current.abs().max(1.0)
 }
 
+/// The result of [`fit`]: the kept run and the final log-likelihood of every restart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FitOutcome {
+    /// The EM run whose parameters the model now holds.
+    pub best: EmOutcome,
+    /// Which restart it was.
+    pub restart: usize,
+    /// The final log-likelihood of each restart.
+    pub log_likelihoods: Vec<f64>,
+}
+
+/// Initialises the model and runs EM `em.restarts` times from independent initialisations
+/// (restart r draws from its own seed stream), keeping the run with the highest final
+/// log-likelihood. With one restart this is [`initialize`](crate::em::initialize) followed by
+/// [`run_em`]. The observer hears the kept run only (replayed after all restarts when there
+/// are several).
+pub fn fit(
+    model: &mut OptionModel,
+    data: &Dataset,
+    weights: Option<&RlWeights>,
+    init: &crate::spec::InitSpec,
+    seed: u64,
+    em: &EmSpec,
+    observer: &mut dyn EmObserver,
+) -> Result<FitOutcome> {
+    em.validate()?;
+    let prepared = PreparedData::new(model, data)?;
+    if let Some(w) = weights {
+        w.check(data, "RL weights")?;
+    }
+    if em.restarts == 1 {
+        crate::em::init::initialize_restart(model, Some(data), init, seed, 0)?;
+        let best = run_em_prepared(model, &prepared, weights, em, observer)?;
+        let ll = best.log_likelihood();
+        return Ok(FitOutcome {
+            best,
+            restart: 0,
+            log_likelihoods: vec![ll],
+        });
+    }
+    let start = model.snapshot();
+    let mut best: Option<(f64, usize, EmOutcome, crate::model::ModelParameters)> = None;
+    let mut log_likelihoods = Vec::with_capacity(em.restarts);
+    for r in 0..em.restarts {
+        model.restore(&start)?;
+        crate::em::init::initialize_restart(model, Some(data), init, seed, r)?;
+        let outcome = run_em_prepared(model, &prepared, weights, em, &mut Silent)?;
+        let ll = outcome.log_likelihood();
+        log_likelihoods.push(ll);
+        if best.as_ref().is_none_or(|(b, ..)| ll > *b) {
+            best = Some((ll, r, outcome, model.snapshot()));
+        }
+    }
+    let (_, restart, outcome, params) =
+        best.ok_or_else(|| crate::error::Error::input("fit", "no restart ran"))?;
+    model.restore(&params)?;
+    for report in &outcome.history {
+        observer.observe(report)?;
+    }
+    Ok(FitOutcome {
+        best: outcome,
+        restart,
+        log_likelihoods,
+    })
+}
+
 /// Runs EM on a data set (imitation learning when `weights` is `None`).
 pub fn run_em(
     model: &mut OptionModel,

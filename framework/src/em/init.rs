@@ -32,8 +32,20 @@ pub fn initialize(
     init: &InitSpec,
     seed: u64,
 ) -> Result<()> {
+    initialize_restart(model, data, init, seed, 0)
+}
+
+/// [`initialize`] for restart `restart` of a fit: restart r draws from its own stream of the
+/// seed (restart 0 is [`initialize`]).
+pub fn initialize_restart(
+    model: &mut OptionModel,
+    data: Option<&Dataset>,
+    init: &InitSpec,
+    seed: u64,
+    restart: usize,
+) -> Result<()> {
     init.validate()?;
-    let mut rng = seeded(seed, streams::INIT);
+    let mut rng = seeded(seed, streams::INIT + ((restart as u64) << 16));
     match init {
         InitSpec::None => Ok(()),
         InitSpec::Perturb { scale } => {

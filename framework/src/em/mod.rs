@@ -11,10 +11,12 @@ pub mod prepared;
 pub mod tables;
 pub mod viterbi;
 
-pub use engine::{EmObserver, EmOutcome, IterationReport, Silent, run_em, run_em_prepared};
+pub use engine::{
+    EmObserver, EmOutcome, FitOutcome, IterationReport, Silent, fit, run_em, run_em_prepared,
+};
 pub use estep::{EStep, OptionStats, e_step, most_likely_paths};
 pub use forward_backward::{Posterior, forward_backward};
-pub use init::initialize;
+pub use init::{initialize, initialize_restart};
 pub use mstep::{MStepReport, m_step};
 pub use prepared::PreparedData;
 pub use tables::{OptionTables, TablesRef};
