@@ -1,0 +1,282 @@
+//! `hireps`: hierarchical REPS (Daniel, Neumann & Peters 2012; the paper's Sect. 3.1, Eq. 19–20;
+//! ALGORITHMS §4.2) as an RL weighter.
+//!
+//! The responsibilities p̃(o | s_t, a_t) are the option model's E-step posteriors p(o_t = o | τ)
+//! (structured forward–backward over the whole trajectory, Sect. 2.2.1), renormalised per step.
+//! The dual ([`HiRepsProblem`]) bounds the KL of the new state–action distribution by ε and the
+//! expected cross-entropy of the responsibilities by κ. The output is
+//!
+//! ```text
+//! log w_t = δ_t/η + log Σ_o p̃_to^{1+ξ/η}  (− a constant),     posterior_power = 1 + ξ/η
+//! ```
+//!
+//! The M-step raises the posteriors to `posterior_power` and renormalises them, so the weight of
+//! (t, o) there is w_t · p̃_to^{1+ξ/η} / Σ_o' p̃_to'^{1+ξ/η} = d_to ∝ exp(δ_t/η) p̃_to^{1+ξ/η}, the
+//! HiREPS solution. p̃ = 0 contributes weight 0.
+//!
+//! κ: `"kappa": x` fixes it; otherwise κ = c_κ · H̄_old with `"kappa_factor": c_κ` (default 0.9) and
+//! H̄_old the mean entropy of the E-step responsibilities (ALGORITHMS §4.2).
+//!
+//! Spec: `{"type": "hireps", "value_features": "fourier", "epsilon": 0.5, "kappa_factor": 0.9,
+//! "lambda_v": 1e-6, "tolerance": 1e-6, "max_iterations": 1000}` (`value_features` required;
+//! `kappa` and `kappa_factor` exclusive). Diagnostics: `kl`, `entropy` (mean over steps of the
+//! entropy of the sharpened responsibilities), `entropy_weighted`, `cross_entropy`, `kappa`,
+//! `entropy_old` (H̄_old), `eta`, `xi`, `feature_residual`, `iterations`, `converged`, `binding`.
+
+use std::collections::BTreeMap;
+
+use nalgebra::DMatrix;
+use optinf_framework::data::Dataset;
+use optinf_framework::em::{PreparedData, e_step};
+use optinf_framework::error::{Error, Result};
+use optinf_framework::model::OptionModel;
+use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::weighter::{RlWeights, Weighter};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::dual::{DualOptions, HiRepsProblem, HiRepsSolution};
+use crate::invalid_params;
+use crate::reps::{
+    default_epsilon, default_lambda_v, default_max_iterations, default_tolerance, validate_common,
+    value_feature_differences,
+};
+use crate::transitions::Transitions;
+
+/// Default c_κ of κ = c_κ · H̄_old.
+pub const DEFAULT_KAPPA_FACTOR: f64 = 0.9;
+
+/// The settings of `hireps`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HiRepsSettings {
+    /// The feature node of the value function V(s) = vᵀφ(s).
+    pub value_features: String,
+    /// KL bound ε > 0.
+    #[serde(default = "default_epsilon")]
+    pub epsilon: f64,
+    /// A fixed entropy bound κ ≥ 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kappa: Option<f64>,
+    /// c_κ > 0 of κ = c_κ · H̄_old (default 0.9 when `kappa` is absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kappa_factor: Option<f64>,
+    /// Ridge λ_v ≥ 0 on v.
+    #[serde(default = "default_lambda_v")]
+    pub lambda_v: f64,
+    /// Stop when the dual's gradient is below this (∞-norm).
+    #[serde(default = "default_tolerance")]
+    pub tolerance: f64,
+    /// L-BFGS iteration cap per solve.
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: usize,
+}
+
+/// How κ is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum KappaRule {
+    /// κ itself.
+    Fixed(f64),
+    /// κ = factor · H̄_old.
+    Relative(f64),
+}
+
+impl KappaRule {
+    /// κ for a mean old entropy H̄_old.
+    pub fn kappa(self, entropy_old: f64) -> f64 {
+        match self {
+            KappaRule::Fixed(k) => k,
+            KappaRule::Relative(c) => c * entropy_old,
+        }
+    }
+}
+
+impl HiRepsSettings {
+    /// Settings with the defaults and the given value-feature node.
+    pub fn new(value_features: &str) -> Self {
+        HiRepsSettings {
+            value_features: value_features.to_string(),
+            epsilon: default_epsilon(),
+            kappa: None,
+            kappa_factor: None,
+            lambda_v: default_lambda_v(),
+            tolerance: default_tolerance(),
+            max_iterations: default_max_iterations(),
+        }
+    }
+
+    /// The κ rule.
+    pub fn kappa_rule(&self) -> KappaRule {
+        match (self.kappa, self.kappa_factor) {
+            (Some(k), _) => KappaRule::Fixed(k),
+            (None, c) => KappaRule::Relative(c.unwrap_or(DEFAULT_KAPPA_FACTOR)),
+        }
+    }
+
+    /// Checks every setting; the message says what to change.
+    pub fn validate(&self, place: &str) -> Result<()> {
+        validate_common(
+            place,
+            "hireps",
+            &self.value_features,
+            self.epsilon,
+            self.lambda_v,
+            self.tolerance,
+            self.max_iterations,
+        )?;
+        let bad = |m: String| Err(invalid_params(place, "hireps", m));
+        match (self.kappa, self.kappa_factor) {
+            (Some(_), Some(_)) => bad(
+                "give either kappa (a fixed bound) or kappa_factor (κ = c_κ · H̄_old), not both"
+                    .into(),
+            ),
+            (Some(k), None) if !(k >= 0.0 && k.is_finite()) => bad(format!(
+                "kappa = {k} must be a finite entropy bound ≥ 0 (nats)"
+            )),
+            (None, Some(c)) if !(c > 0.0 && c.is_finite()) => {
+                bad(format!("kappa_factor = {c} must be positive (default 0.9)"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The responsibilities p̃(o | s_t, a_t) = p(o_t = o | τ) of every step of `batch`, stacked
+/// (`N × K`, rows renormalised to sum to 1), from the model's E-step.
+pub fn responsibilities(model: &OptionModel, batch: &Dataset) -> Result<DMatrix<f64>> {
+    let prepared = PreparedData::new(model, batch)?;
+    let estep = e_step(model, &prepared)?;
+    let k = model.options();
+    let mut out = DMatrix::zeros(prepared.total_steps(), k);
+    let mut row = 0;
+    for p in &estep.posteriors {
+        for t in 0..p.steps() {
+            let total: f64 = (0..k).map(|o| p.option_marginal(t, o)).sum();
+            for o in 0..k {
+                out[(row, o)] = if total > 0.0 {
+                    p.option_marginal(t, o) / total
+                } else {
+                    0.0
+                };
+            }
+            row += 1;
+        }
+    }
+    Ok(out)
+}
+
+/// Mean entropy (nats) of the rows of a responsibility matrix.
+pub fn mean_entropy(resp: &DMatrix<f64>) -> f64 {
+    let n = resp.nrows().max(1) as f64;
+    resp.row_iter()
+        .map(|r| {
+            r.iter()
+                .filter(|p| **p > 0.0)
+                .map(|p| -p * p.ln())
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n
+}
+
+/// The HiREPS weighter.
+#[derive(Debug, Clone)]
+pub struct HiReps {
+    settings: HiRepsSettings,
+    place: String,
+}
+
+impl HiReps {
+    /// A HiREPS weighter.
+    pub fn new(settings: HiRepsSettings, place: &str) -> Result<Self> {
+        settings.validate(place)?;
+        Ok(HiReps {
+            settings,
+            place: format!("{place} (hireps)"),
+        })
+    }
+
+    /// The registry factory.
+    pub fn build(params: &Params<'_>, ctx: &WeighterContext) -> Result<Box<dyn Weighter>> {
+        let settings: HiRepsSettings = params.parse()?;
+        Ok(Box::new(HiReps::new(settings, &ctx.place)?))
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &HiRepsSettings {
+        &self.settings
+    }
+
+    /// Solves the HiREPS dual for a batch and a model.
+    pub fn solve(
+        &self,
+        batch: &Dataset,
+        model: &OptionModel,
+    ) -> Result<(Transitions, HiRepsSolution, f64, f64)> {
+        let tr = Transitions::from_dataset(batch, &self.place)?;
+        let dphi = value_feature_differences(
+            model,
+            batch,
+            &tr,
+            &self.settings.value_features,
+            &self.place,
+        )?;
+        let resp = responsibilities(model, batch)?;
+        let entropy_old = mean_entropy(&resp);
+        let kappa = self.settings.kappa_rule().kappa(entropy_old);
+        let log_resp = resp.map(|p| if p > 0.0 { p.ln() } else { f64::NEG_INFINITY });
+        let problem = HiRepsProblem {
+            rewards: tr.rewards(),
+            dphi: &dphi,
+            log_resp: &log_resp,
+            epsilon: self.settings.epsilon,
+            kappa,
+            lambda_v: self.settings.lambda_v,
+        };
+        let sol = problem
+            .solve(&DualOptions {
+                tolerance: self.settings.tolerance,
+                max_iterations: self.settings.max_iterations,
+            })
+            .map_err(|m| Error::numerical(&self.place, m))?;
+        Ok((tr, sol, kappa, entropy_old))
+    }
+}
+
+impl Weighter for HiReps {
+    fn kind(&self) -> &str {
+        "hireps"
+    }
+
+    fn weights(
+        &mut self,
+        batch: &Dataset,
+        model: &OptionModel,
+        _rng: &mut dyn Rng,
+    ) -> Result<RlWeights> {
+        let (tr, sol, kappa, entropy_old) = self.solve(batch, model)?;
+        let mut diagnostics = BTreeMap::new();
+        diagnostics.insert("kl".into(), sol.kl);
+        diagnostics.insert("entropy".into(), sol.entropy);
+        diagnostics.insert("entropy_weighted".into(), sol.entropy_weighted);
+        diagnostics.insert("cross_entropy".into(), sol.cross_entropy);
+        diagnostics.insert("kappa".into(), kappa);
+        diagnostics.insert("entropy_old".into(), entropy_old);
+        diagnostics.insert("eta".into(), sol.eta);
+        diagnostics.insert("xi".into(), sol.xi);
+        diagnostics.insert("feature_residual".into(), sol.feature_residual);
+        diagnostics.insert("iterations".into(), sol.iterations as f64);
+        diagnostics.insert("converged".into(), f64::from(u8::from(sol.converged)));
+        diagnostics.insert("binding".into(), f64::from(u8::from(sol.binding)));
+        Ok(RlWeights {
+            log_weights: tr.split(&sol.log_weights),
+            posterior_power: sol.posterior_power,
+            diagnostics,
+        })
+    }
+
+    fn to_spec(&self) -> Value {
+        serde_json::to_value(&self.settings).unwrap_or(Value::Null)
+    }
+}
