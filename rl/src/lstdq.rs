@@ -163,6 +163,18 @@ pub fn lstdq_tabular(
     delta: f64,
     warm: Option<&[f64]>,
 ) -> Result<TabularSolution, String> {
+    lstdq_tabular_with(stats, policy, gamma, delta, warm, TABULAR_MAX_SWEEPS)
+}
+
+/// [`lstdq_tabular`] with an explicit sweep cap (0: straight to the dense LU of the |S| system).
+pub fn lstdq_tabular_with(
+    stats: &TabularStats,
+    policy: &[usize],
+    gamma: f64,
+    delta: f64,
+    warm: Option<&[f64]>,
+    max_sweeps: usize,
+) -> Result<TabularSolution, String> {
     let ns = stats.states;
     let na = stats.actions;
     if policy.len() != ns || policy.iter().any(|&a| a >= na) {
@@ -214,7 +226,7 @@ pub fn lstdq_tabular(
     };
     let mut method = None;
     if rho < 1.0 {
-        for sweep in 1..=TABULAR_MAX_SWEEPS {
+        for sweep in 1..=max_sweeps {
             for s in (0..ns).filter(|&s| active[s]) {
                 v[s] = update(s, &v);
             }
@@ -295,6 +307,9 @@ pub fn argmax(values: &[f64]) -> usize {
 
 /// Solves a square system by LU, with an SVD (pseudo-inverse) solve when LU finds it singular.
 pub fn solve_dense(a: DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
+    if b.is_empty() || a.nrows() != b.len() || a.ncols() != b.len() {
+        return DVector::zeros(a.ncols());
+    }
     let lu = a.clone().lu();
     if let Some(x) = lu.solve(b) {
         if x.iter().all(|v| v.is_finite()) {
