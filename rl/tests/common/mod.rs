@@ -217,3 +217,35 @@ impl Chain {
         .unwrap()
     }
 }
+
+/// `data` with uniform noise in ±`scale` added to every reward (seeded), so that no value
+/// function explains the rewards exactly and the REPS KL bound binds.
+pub fn with_reward_noise(data: &Dataset, scale: f64, seed: u64) -> Dataset {
+    let mut rng = seeded(seed, 99);
+    let trajs = data
+        .trajectories()
+        .iter()
+        .map(|t| {
+            let r: Vec<f64> = t
+                .rewards()
+                .unwrap()
+                .iter()
+                .map(|r| r + rng.random_range(-scale..scale))
+                .collect();
+            let mut n = Trajectory::new(t.states().clone(), t.actions().clone())
+                .unwrap()
+                .with_rewards(r)
+                .unwrap();
+            if let Some(f) = t.final_state() {
+                n = n.with_final_state(f.to_vec(), t.terminated());
+            }
+            n
+        })
+        .collect();
+    Dataset::new(
+        data.observation_space().clone(),
+        data.action_space().clone(),
+        trajs,
+    )
+    .unwrap()
+}

@@ -1,0 +1,340 @@
+//! The REPS and HiREPS duals on synthetic data: analytic gradients against central differences,
+//! the constraints at the optimum, the active-set rule for ξ, and ALGORITHMS §10.1 as a property
+//! test.
+
+#![allow(clippy::unwrap_used)]
+
+use nalgebra::DMatrix;
+use optinf_framework::rng::seeded;
+use optinf_rl::dual::{DualOptions, HiRepsProblem, RepsProblem};
+use proptest::prelude::*;
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+
+/// N samples with m value features and K options: Δφ ~ N(0, 1), rewards correlated with Δφ plus
+/// noise, responsibilities softmax(sharpness · N(0, 1)).
+struct Synthetic {
+    rewards: Vec<f64>,
+    dphi: DMatrix<f64>,
+    log_resp: DMatrix<f64>,
+}
+
+fn synthetic(seed: u64, n: usize, m: usize, k: usize, sharpness: f64) -> Synthetic {
+    let mut rng = seeded(seed, 77);
+    let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+    let dphi = DMatrix::from_fn(n, m, |_, _| normal());
+    let coef: Vec<f64> = (0..m).map(|_| normal()).collect();
+    let rewards: Vec<f64> = (0..n)
+        .map(|i| (0..m).map(|j| coef[j] * dphi[(i, j)]).sum::<f64>() + normal())
+        .collect();
+    let mut log_resp = DMatrix::from_fn(n, k, |_, _| sharpness * normal());
+    for i in 0..n {
+        let mx = log_resp.row(i).max();
+        let lse = mx
+            + log_resp
+                .row(i)
+                .iter()
+                .map(|v| (v - mx).exp())
+                .sum::<f64>()
+                .ln();
+        for o in 0..k {
+            log_resp[(i, o)] -= lse;
+        }
+    }
+    Synthetic {
+        rewards,
+        dphi,
+        log_resp,
+    }
+}
+
+fn mean_entropy(log_resp: &DMatrix<f64>) -> f64 {
+    log_resp
+        .row_iter()
+        .map(|r| r.iter().map(|l| -l.exp() * l).sum::<f64>())
+        .sum::<f64>()
+        / log_resp.nrows() as f64
+}
+
+/// Relative error ‖g_num − g‖₂ / ‖g‖₂ of central differences (step h = 1e-5 · max(1, |x_j|)) of
+/// f: R^d → R against its analytic gradient g at x.
+/// A function with its gradient.
+type Objective<'a> = dyn Fn(&[f64]) -> (f64, Vec<f64>) + 'a;
+
+fn gradient_error(f: &Objective<'_>, x: &[f64]) -> f64 {
+    let (_, g) = f(x);
+    let mut num = vec![0.0; x.len()];
+    for j in 0..x.len() {
+        let h = 1e-5 * x[j].abs().max(1.0);
+        let mut xp = x.to_vec();
+        let mut xm = x.to_vec();
+        xp[j] += h;
+        xm[j] -= h;
+        num[j] = (f(&xp).0 - f(&xm).0) / (2.0 * h);
+    }
+    let diff: f64 = num
+        .iter()
+        .zip(&g)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let norm: f64 = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+    diff / norm
+}
+
+fn reps_fn<'a>(p: &'a RepsProblem<'a>) -> impl Fn(&[f64]) -> (f64, Vec<f64>) + 'a {
+    move |x: &[f64]| {
+        let d = p.dual(x[0], &x[1..]);
+        let mut g = vec![d.d_eta];
+        g.extend(d.d_v.iter());
+        (d.value, g)
+    }
+}
+
+fn hireps_fn<'a>(p: &'a HiRepsProblem<'a>) -> impl Fn(&[f64]) -> (f64, Vec<f64>) + 'a {
+    move |x: &[f64]| {
+        let d = p.dual(x[0], x[1], &x[2..]);
+        let mut g = vec![d.d_eta, d.d_xi];
+        g.extend(d.d_v.iter());
+        (d.value, g)
+    }
+}
+
+#[test]
+fn analytic_gradients_match_central_differences() {
+    let mut worst_reps: f64 = 0.0;
+    let mut worst_hireps: f64 = 0.0;
+    for seed in 0..10u64 {
+        let s = synthetic(seed, 200, 4, 3, 1.5);
+        let mut rng = seeded(seed, 5);
+        let reps = RepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            epsilon: 0.5,
+            lambda_v: 1e-3,
+        };
+        let hi = HiRepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            log_resp: &s.log_resp,
+            epsilon: 0.5,
+            kappa: 0.4,
+            lambda_v: 1e-3,
+        };
+        let eta = rng.random_range(0.3..3.0);
+        let xi = rng.random_range(0.0..2.0);
+        let v: Vec<f64> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut x = vec![eta];
+        x.extend(&v);
+        worst_reps = worst_reps.max(gradient_error(&reps_fn(&reps), &x));
+        let mut x = vec![eta, xi];
+        x.extend(&v);
+        worst_hireps = worst_hireps.max(gradient_error(&hireps_fn(&hi), &x));
+    }
+    println!("relative gradient error: REPS {worst_reps:.2e}, HiREPS {worst_hireps:.2e}");
+    assert!(worst_reps < 1e-6, "REPS {worst_reps}");
+    assert!(worst_hireps < 1e-6, "HiREPS {worst_hireps}");
+}
+
+#[test]
+fn a_zero_responsibility_is_a_zero_weight_not_a_nan() {
+    let mut s = synthetic(3, 50, 2, 3, 1.0);
+    s.log_resp[(0, 1)] = f64::NEG_INFINITY;
+    let hi = HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        log_resp: &s.log_resp,
+        epsilon: 0.5,
+        kappa: 0.2,
+        lambda_v: 1e-6,
+    };
+    let d = hi.dual(1.0, 0.5, &[0.1, -0.2]);
+    assert!(d.value.is_finite() && d.d_eta.is_finite() && d.d_xi.is_finite());
+    let sol = hi.solve(&DualOptions::default()).unwrap();
+    assert_eq!(sol.normalized[(0, 1)], 0.0);
+    assert!(sol.log_weights.iter().all(|w| w.is_finite()));
+}
+
+#[test]
+fn reps_meets_its_constraints_at_the_optimum() {
+    for (seed, epsilon) in [(0u64, 0.5), (1, 0.1), (2, 1.0)] {
+        let s = synthetic(seed, 400, 5, 1, 0.0);
+        let p = RepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            epsilon,
+            lambda_v: 1e-6,
+        };
+        let opts = DualOptions::default();
+        let sol = p.solve(&opts).unwrap();
+        // The stop rule bounds |∂g/∂η| = |ε − KL| and |Σ ŵ Δφ + 2 λ_v v| by the tolerance.
+        let residual_bound = opts.tolerance + 2.0 * 1e-6 * sol.v.amax();
+        println!(
+            "REPS ε = {epsilon}: KL = {:.7}, η = {:.4}, feature residual {:.2e}, {} iterations",
+            sol.kl, sol.eta, sol.feature_residual, sol.iterations
+        );
+        assert!(sol.converged);
+        assert!(
+            (sol.kl - epsilon).abs() < 1e-3,
+            "KL {} vs ε {epsilon}",
+            sol.kl
+        );
+        assert!(
+            sol.feature_residual <= residual_bound,
+            "{} > {residual_bound}",
+            sol.feature_residual
+        );
+    }
+}
+
+#[test]
+fn hireps_entropy_bound_binding_and_not_binding() {
+    let s = synthetic(11, 400, 5, 3, 1.5);
+    let h_old = mean_entropy(&s.log_resp);
+    let opts = DualOptions::default();
+    let make = |kappa: f64| HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        log_resp: &s.log_resp,
+        epsilon: 0.5,
+        kappa,
+        lambda_v: 1e-6,
+    };
+    // Binding: κ well below the old entropy.
+    let sol = make(0.7 * h_old).solve(&opts).unwrap();
+    println!(
+        "HiREPS binding: H̄_old {h_old:.4}, κ {:.4}, CE {:.7}, KL {:.7}, η {:.4}, ξ {:.4}, entropy {:.4}, residual {:.2e}",
+        0.7 * h_old,
+        sol.cross_entropy,
+        sol.kl,
+        sol.eta,
+        sol.xi,
+        sol.entropy,
+        sol.feature_residual
+    );
+    assert!(sol.binding && sol.xi > 0.0 && sol.converged);
+    assert!((sol.cross_entropy - 0.7 * h_old).abs() < 1e-3);
+    assert!((sol.kl - 0.5).abs() < 1e-3);
+    assert!(sol.entropy < h_old, "sharpening lowers the entropy");
+    assert!((sol.posterior_power - (1.0 + sol.xi / sol.eta)).abs() < 1e-15);
+    // Not binding: κ above the cross-entropy of the ξ = 0 solution.
+    let free = make(10.0).solve(&opts).unwrap();
+    println!(
+        "HiREPS not binding: κ 10, CE {:.4}, ξ {}, KL {:.7}",
+        free.cross_entropy, free.xi, free.kl
+    );
+    assert!(!free.binding);
+    assert_eq!(free.xi, 0.0);
+    assert_eq!(free.posterior_power, 1.0);
+    assert!(free.cross_entropy <= 10.0);
+    assert!((free.kl - 0.5).abs() < 1e-3);
+}
+
+#[test]
+fn hireps_with_one_option_is_reps() {
+    let s = synthetic(4, 300, 5, 1, 0.0);
+    let zero = DMatrix::zeros(300, 1);
+    let reps = RepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        epsilon: 0.5,
+        lambda_v: 1e-6,
+    }
+    .solve(&DualOptions::default())
+    .unwrap();
+    let hi = HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        log_resp: &zero,
+        epsilon: 0.5,
+        kappa: 0.0,
+        lambda_v: 1e-6,
+    }
+    .solve(&DualOptions::default())
+    .unwrap();
+    let diff = reps
+        .log_weights
+        .iter()
+        .zip(&hi.log_weights)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "dual level: max |log w_REPS − log w_HiREPS| = {diff:e}, η {} vs {}",
+        reps.eta, hi.eta
+    );
+    assert!(diff < 1e-9);
+    assert_eq!(hi.xi, 0.0);
+}
+
+proptest! {
+    // A fixed seed keeps CI reproducible; no regression files are written.
+    #![proptest_config(ProptestConfig {
+        cases: 12,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(1012),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
+
+    /// ALGORITHMS §10.1: N = 400, 3 options, 5 value features, ε = 0.5, κ = 0.8 · H̄_old. The
+    /// gradient matches central differences (relative error < 1e-6); at the optimum KL = ε and (when ξ > 0) the
+    /// cross-entropy = κ within 1e-3, the feature constraint holds to the stop tolerance, and the
+    /// sharpened responsibilities have a lower mean entropy than the old ones.
+    #[test]
+    fn hireps_dual_check_of_algorithms_10_1(seed in 0u64..1_000_000, sharpness in 0.5f64..2.0) {
+        let s = synthetic(seed, 400, 5, 3, sharpness);
+        let h_old = mean_entropy(&s.log_resp);
+        let kappa = 0.8 * h_old;
+        let p = HiRepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            log_resp: &s.log_resp,
+            epsilon: 0.5,
+            kappa,
+            lambda_v: 1e-6,
+        };
+        let opts = DualOptions::default();
+        let sol = p.solve(&opts).unwrap();
+        prop_assert!(sol.converged);
+        // The gradient is ≈ 0 at the optimum, so check it at a point away from it.
+        let mut x = vec![1.3 * sol.eta, sol.xi + 0.2];
+        x.extend(sol.v.iter().map(|v| v + 0.1));
+        let err = gradient_error(&hireps_fn(&p), &x);
+        println!(
+            "§10.1 seed {seed}: H̄_old {h_old:.3}, κ {kappa:.4}, η {:.4}, ξ {:.4}, KL {:.7}, CE {:.7}, entropy {:.4}, residual {:.1e}, grad err {err:.1e}",
+            sol.eta, sol.xi, sol.kl, sol.cross_entropy, sol.entropy, sol.feature_residual
+        );
+        prop_assert!(err < 1e-6, "gradient error {}", err);
+        prop_assert!((sol.kl - 0.5).abs() < 1e-3, "KL {}", sol.kl);
+        if sol.xi > 0.0 {
+            prop_assert!((sol.cross_entropy - kappa).abs() < 1e-3, "CE {} vs κ {}", sol.cross_entropy, kappa);
+            prop_assert!(sol.entropy < h_old);
+        } else {
+            prop_assert!(sol.cross_entropy <= kappa + 1e-9);
+        }
+        prop_assert!(sol.feature_residual <= opts.tolerance + 2e-6 * sol.v.amax(), "residual {}", sol.feature_residual);
+    }
+}
+
+#[test]
+fn when_the_value_function_explains_the_rewards_the_kl_bound_does_not_bind() {
+    // r_i = −Δφ_i · v* exactly: δ ≡ 0 at v = v*, so every weight can be equal and the best
+    // (largest-KL-allowed) tilt is not needed. The solution must stay finite with KL ≤ ε.
+    let s = synthetic(8, 100, 3, 1, 0.0);
+    let rewards: Vec<f64> = (0..100)
+        .map(|i| -(0.5 * s.dphi[(i, 0)] - 0.2 * s.dphi[(i, 1)]))
+        .collect();
+    let sol = RepsProblem {
+        rewards: &rewards,
+        dphi: &s.dphi,
+        epsilon: 0.5,
+        lambda_v: 1e-6,
+    }
+    .solve(&DualOptions::default())
+    .unwrap();
+    println!(
+        "explained rewards: KL {}, η {}, converged {}",
+        sol.kl, sol.eta, sol.converged
+    );
+    assert!(sol.kl <= 0.5 + 1e-6);
+    assert!(sol.log_weights.iter().all(|w| w.is_finite()));
+}
