@@ -234,53 +234,59 @@ fn lspi_weighter_tabular_fast_path_equals_dense_and_feature_node() {
 #[test]
 #[ignore = "timing; run by hand in release"]
 fn lspi_timing_10k_transitions() {
-    let n = 100;
-    let na = 4;
-    let mut rng = seeded(1, 1);
-    let mut trajs = Vec::new();
-    for _ in 0..100 {
-        let mut states = Vec::new();
-        let mut actions = Vec::new();
-        let mut rewards = Vec::new();
-        let mut s = 0usize;
-        for _ in 0..100 {
-            let a = rng.random_range(0..na);
-            let s2 = (s as i64 + [-10, 10, -1, 1][a]).clamp(0, n as i64 - 1) as usize;
-            states.push(vec![s as f64]);
-            actions.push(a);
-            rewards.push(if s2 == n - 1 { 1.0 } else { -1.0 });
-            s = s2;
+    // (states, grid width, episodes of 100 steps): the benchmark's 100 × 4 with 10 000
+    // transitions, and a 20 × 20 grid world's 400 × 4 with 20 000.
+    for (n, width, episodes) in [(100usize, 10i64, 100usize), (400, 20, 200)] {
+        let na = 4;
+        let mut rng = seeded(1, 1);
+        let mut trajs = Vec::new();
+        for _ in 0..episodes {
+            let mut states = Vec::new();
+            let mut actions = Vec::new();
+            let mut rewards = Vec::new();
+            let mut s = 0usize;
+            for _ in 0..100 {
+                let a = rng.random_range(0..na);
+                let s2 = (s as i64 + [-width, width, -1, 1][a]).clamp(0, n as i64 - 1) as usize;
+                states.push(vec![s as f64]);
+                actions.push(a);
+                rewards.push(if s2 == n - 1 { 1.0 } else { -1.0 });
+                s = s2;
+            }
+            trajs.push(
+                optinf_framework::Trajectory::from_rows(
+                    &states,
+                    optinf_framework::Actions::Discrete(actions),
+                )
+                .unwrap()
+                .with_rewards(rewards)
+                .unwrap()
+                .with_final_state(vec![s as f64], false),
+            );
         }
-        trajs.push(
-            optinf_framework::Trajectory::from_rows(
-                &states,
-                optinf_framework::Actions::Discrete(actions),
-            )
-            .unwrap()
-            .with_rewards(rewards)
-            .unwrap()
-            .with_final_state(vec![s as f64], false),
+        let data = optinf_framework::Dataset::new(
+            optinf_framework::Space::discrete(n),
+            optinf_framework::Space::discrete(na),
+            trajs,
+        )
+        .unwrap();
+        let model = tabular_model(n, na, &[vec![0.25; 4]]);
+        let mut w = registry()
+            .build_weighter("lspi", &json!({}), &context(n, na, 1))
+            .unwrap();
+        let mut best = f64::INFINITY;
+        let mut diag = None;
+        for _ in 0..5 {
+            let t = std::time::Instant::now();
+            let r = w.weights(&data, &model, &mut seeded(0, 0)).unwrap();
+            best = best.min(t.elapsed().as_secs_f64());
+            diag = Some(r.diagnostics);
+        }
+        println!(
+            "LSPI on {} transitions, {n} states × {na} actions: best of 5 = {:.2} ms; {:?}",
+            data.total_steps(),
+            best * 1e3,
+            diag
         );
     }
-    let data = optinf_framework::Dataset::new(
-        optinf_framework::Space::discrete(n),
-        optinf_framework::Space::discrete(na),
-        trajs,
-    )
-    .unwrap();
-    let model = tabular_model(n, na, &[vec![0.25; 4]]);
-    let mut w = registry()
-        .build_weighter("lspi", &json!({}), &context(n, na, 1))
-        .unwrap();
-    let mut best = f64::INFINITY;
-    for _ in 0..5 {
-        let t = std::time::Instant::now();
-        let r = w.weights(&data, &model, &mut seeded(0, 0)).unwrap();
-        best = best.min(t.elapsed().as_secs_f64());
-        println!("diagnostics {:?}", r.diagnostics);
-    }
-    println!(
-        "LSPI on 10 000 transitions: best of 5 = {:.2} ms",
-        best * 1e3
-    );
 }
