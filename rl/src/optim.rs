@@ -86,7 +86,6 @@ pub fn minimize(
     upper: &[f64],
     options: &LbfgsOptions,
 ) -> LbfgsResult {
-    let n = x0.len();
     let mut x = x0.to_vec();
     project(&mut x, lower, upper);
     let (mut fx, mut g) = f(&x);
@@ -189,7 +188,6 @@ pub fn minimize(
             break;
         }
     }
-    let _ = n;
     LbfgsResult {
         x,
         value: fx,

@@ -120,3 +120,27 @@ fn the_q_table_persists_across_calls() {
         "a second call continues learning"
     );
 }
+
+#[test]
+fn a_step_without_a_successor_gets_no_td_update_but_a_weight() {
+    // No final state: the last step (s1, a0) has no s' and is not terminal.
+    let t = Trajectory::from_rows(&[vec![0.0], vec![1.0]], Actions::Discrete(vec![1, 0]))
+        .unwrap()
+        .with_rewards(vec![1.0, 5.0])
+        .unwrap();
+    let data = Dataset::new(Space::discrete(3), Space::discrete(2), vec![t]).unwrap();
+    let settings = QLearningSettings {
+        alpha: 0.5,
+        ..QLearningSettings::default()
+    };
+    let mut q = QLearning::new(settings, 3, 2).unwrap();
+    q.learn(&Transitions::from_dataset(&data, "test").unwrap())
+        .unwrap();
+    assert_eq!(q.q_table()[(0, 1)], 0.5);
+    assert_eq!(q.q_table()[(1, 0)], 0.0, "no TD target without s'");
+    let model = tabular_model(3, 2, &[vec![0.5, 0.5]]);
+    let mut w = weighter("q_learning", json!({}), &context(3, 2, 1));
+    let r = w.weights(&data, &model, &mut seeded(0, 0)).unwrap();
+    assert_eq!(r.log_weights[0].len(), 2);
+    assert!(r.log_weights[0].iter().all(|x| x.is_finite()));
+}
