@@ -17,6 +17,11 @@
 //! κ: `"kappa": x` fixes it; otherwise κ = c_κ · H̄_old with `"kappa_factor": c_κ` (default 0.9) and
 //! H̄_old the mean entropy of the E-step responsibilities (ALGORITHMS §4.2).
 //!
+//! **An infeasible κ.** Sharpening the responsibilities moves p(o|s,a) away from p̃, which the
+//! EM-form KL bound charges for; a κ far below H̄_old may be out of reach within ε. The dual is
+//! then unbounded in ξ: the solve ends with ξ at its bound ([`crate::dual::XI_MAX`]), the
+//! cross-entropy above κ and `converged` = 0 in the diagnostics — raise κ (c_κ closer to 1) or ε.
+//!
 //! Spec: `{"type": "hireps", "value_features": "fourier", "epsilon": 0.5, "kappa_factor": 0.9,
 //! "lambda_v": 1e-6, "tolerance": 1e-6, "max_iterations": 1000}` (`value_features` required;
 //! `kappa` and `kappa_factor` exclusive). Diagnostics: `kl`, `entropy` (mean over steps of the

@@ -11,6 +11,10 @@
 //! The stopping test is on the projected gradient, each component divided by `scale(x)_j`, so that
 //! a caller optimising log η can stop on the gradient in η itself.
 
+/// [`minimize`] gives up after this many iterations in a row without a decrease of f above
+/// rounding (1e-15 relative).
+pub const STALL_ITERATIONS: usize = 10;
+
 /// Options of [`minimize`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct LbfgsOptions {
@@ -43,7 +47,8 @@ pub struct LbfgsResult {
     pub gradient: Vec<f64>,
     /// Iterations taken.
     pub iterations: usize,
-    /// True when the gradient test passed (false: iteration cap or no further decrease possible).
+    /// True when the gradient test passed (false: iteration cap, a stall, or no further decrease
+    /// possible).
     pub converged: bool,
     /// The final ‖projected gradient / scale‖∞.
     pub stationarity: f64,
@@ -95,7 +100,10 @@ pub fn minimize(
     let mut hold = held(&x, &g, lower, upper);
     let mut stat = stationarity(&g, &hold, &scale(&x));
     let mut converged = stat < options.tolerance;
-    while !converged && iterations < options.max_iterations {
+    // Iterations in a row whose decrease of f was at rounding level (a stall, e.g. a dual whose
+    // η sits on its lower bound, where it is nearly non-smooth).
+    let mut stalled = 0;
+    while !converged && iterations < options.max_iterations && stalled < STALL_ITERATIONS {
         iterations += 1;
         // Two-loop recursion on the free components.
         let mut q: Vec<f64> = g
@@ -178,6 +186,11 @@ pub fn minimize(
             y_hist.push(y);
         }
         let no_change = xn == x;
+        if fx - fn_ <= 1e-15 * fx.abs().max(1.0) {
+            stalled += 1;
+        } else {
+            stalled = 0;
+        }
         x = xn;
         fx = fn_;
         g = gn;
