@@ -338,3 +338,24 @@ fn when_the_value_function_explains_the_rewards_the_kl_bound_does_not_bind() {
     assert!(sol.kl <= 0.5 + 1e-6);
     assert!(sol.log_weights.iter().all(|w| w.is_finite()));
 }
+
+#[test]
+fn an_infeasible_entropy_bound_ends_at_the_xi_bound_with_finite_weights() {
+    let s = synthetic(5, 200, 3, 3, 0.5);
+    let p = HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        log_resp: &s.log_resp,
+        epsilon: 0.5,
+        kappa: 0.0,
+        lambda_v: 1e-6,
+    };
+    let sol = p.solve(&DualOptions::default()).unwrap();
+    println!(
+        "κ = 0: ξ {:e}, CE {}, KL {}, converged {}",
+        sol.xi, sol.cross_entropy, sol.kl, sol.converged
+    );
+    assert!(sol.binding && sol.cross_entropy > 0.0);
+    assert!(!sol.converged || sol.xi >= 0.99 * optinf_rl::dual::XI_MAX);
+    assert!(sol.log_weights.iter().all(|w| w.is_finite()));
+}
