@@ -5,15 +5,15 @@
 //!   ([`check_feature_map`], [`check_activation`], [`check_termination`], [`check_sub_policy`])
 //!   and the [`conformance_tests!`](crate::conformance_tests) macro;
 //! * [`environment`]: the environment contract ([`check_environment`]);
+//! * [`weighter`]: the weighter contract ([`check_weighter`], [`check_registered_weighter`]);
 //! * [`report`]: the [`ConformanceReport`] every component check function returns;
 //! * [`stats`]: the thresholds of the statistical checks.
-//!
-//! (Issue 5 adds weighters.)
 
 pub mod component;
 pub mod environment;
 pub mod report;
 pub mod stats;
+pub mod weighter;
 
 pub use component::{
     KitOptions, assert_send_sync, check_activation, check_activation_with, check_feature_map,
@@ -22,3 +22,4 @@ pub use component::{
 };
 pub use environment::{EnvironmentCheck, EnvironmentReport, check_environment};
 pub use report::{Check, ConformanceReport};
+pub use weighter::{WeighterCheck, WeighterReport, check_registered_weighter, check_weighter};
