@@ -6,7 +6,9 @@
 //! * `kmeans`: k-means (k-means++ seeding, Lloyd iterations, several restarts) on the standardised
 //!   columns of (φ(s), a), φ being the first sub-policy's feature node and a one-hot for discrete
 //!   actions; each option's sub-policy is then fitted to its cluster. Columns are standardised
-//!   because unscaled, large actions (the pendulum's ±300 Nm) would dominate the distance. The
+//!   because unscaled, large actions (the pendulum's ±300 Nm) would dominate the distance; then
+//!   the action block is scaled so that it carries as much total variance as the feature block
+//!   (a wide feature map would otherwise drown the actions, and options differ by their actions). The
 //!   activation and terminations keep their initial state (uniform activation, the spec's
 //!   termination prior); the first E-step assigns them data.
 //!
@@ -147,13 +149,25 @@ fn standardized(phi: &DMatrix<f64>, actions: &Actions, discrete: Option<usize>) 
         }
         Actions::Continuous(a) => x.columns_mut(phi.ncols(), da).copy_from(a),
     }
+    let mut live = vec![false; x.ncols()];
     for j in 0..x.ncols() {
         let mut col = x.column_mut(j);
         let mean = col.mean();
         let var = col.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n.max(1) as f64;
         let sd = var.sqrt();
+        live[j] = sd > 1e-12;
         for v in col.iter_mut() {
             *v = if sd > 1e-12 { (*v - mean) / sd } else { 0.0 };
+        }
+    }
+    // Balance the blocks: the action columns together carry as much variance as the feature
+    // columns together, so that a wide feature map does not drown the actions.
+    let n_phi = live[..phi.ncols()].iter().filter(|l| **l).count();
+    let n_act = live[phi.ncols()..].iter().filter(|l| **l).count();
+    if n_phi > 0 && n_act > 0 {
+        let w = (n_phi as f64 / n_act as f64).sqrt();
+        for j in phi.ncols()..x.ncols() {
+            x.column_mut(j).iter_mut().for_each(|v| *v *= w);
         }
     }
     x
