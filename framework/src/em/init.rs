@@ -150,12 +150,12 @@ fn standardized(phi: &DMatrix<f64>, actions: &Actions, discrete: Option<usize>) 
         Actions::Continuous(a) => x.columns_mut(phi.ncols(), da).copy_from(a),
     }
     let mut live = vec![false; x.ncols()];
-    for j in 0..x.ncols() {
+    for (j, alive) in live.iter_mut().enumerate() {
         let mut col = x.column_mut(j);
         let mean = col.mean();
         let var = col.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n.max(1) as f64;
         let sd = var.sqrt();
-        live[j] = sd > 1e-12;
+        *alive = sd > 1e-12;
         for v in col.iter_mut() {
             *v = if sd > 1e-12 { (*v - mean) / sd } else { 0.0 };
         }
