@@ -25,7 +25,7 @@ use folder::RunFolder;
 use imitation::{JobResult, JobSummary, run_job};
 use reinforcement::{RlJobResult, RlJobSummary};
 use report::{VariantSummary, markdown, summarize};
-use spec::{DataSource, ExperimentKind, ExperimentSpec, merge_patch, set_pointer};
+use spec::{DataSource, ExperimentKind, ExperimentSpec, merge_patch};
 
 /// How to run an experiment.
 #[derive(Debug, Clone, Default)]
@@ -95,19 +95,44 @@ fn parse_spec(value: &Value, place: &str) -> Result<ExperimentSpec> {
 
 /// The variants of an experiment: (name, spec with the variant's setting applied).
 fn variants(spec: &ExperimentSpec, value: &Value) -> Result<Vec<(String, ExperimentSpec)>> {
-    match &spec.sweep {
-        None => Ok(vec![("main".to_string(), spec.clone())]),
-        Some(sweep) => sweep
-            .values
-            .iter()
-            .map(|v| {
-                let mut patched = value.clone();
-                set_pointer(&mut patched, &sweep.path, v.clone())?;
-                let name = format!("{}-{}", sweep.name, v.to_string().trim_matches('"'));
-                Ok((name, parse_spec(&patched, "sweep variant")?))
-            })
-            .collect(),
+    let sweeps = spec.sweep.as_ref().map(|s| s.list()).unwrap_or_default();
+    if sweeps.is_empty() {
+        return Ok(vec![("main".to_string(), spec.clone())]);
     }
+    // Every combination, the first sweep varying slowest.
+    let mut combos: Vec<Vec<usize>> = vec![Vec::new()];
+    for s in &sweeps {
+        combos = combos
+            .into_iter()
+            .flat_map(|c| {
+                (0..s.values.len()).map(move |i| {
+                    let mut c = c.clone();
+                    c.push(i);
+                    c
+                })
+            })
+            .collect();
+    }
+    combos
+        .into_iter()
+        .map(|c| {
+            let mut patched = value.clone();
+            let mut names = Vec::new();
+            for (s, i) in sweeps.iter().zip(&c) {
+                s.apply(*i, &mut patched)?;
+                names.push(format!("{}-{}", s.name, s.label(*i)));
+            }
+            // The patched spec keeps its sweeps out of the variant.
+            if let Value::Object(o) = &mut patched {
+                o.remove("sweep");
+            }
+            let name = names.join("_");
+            Ok((
+                name.clone(),
+                parse_spec(&patched, &format!("sweep variant {name}"))?,
+            ))
+        })
+        .collect()
 }
 
 fn check_variants(

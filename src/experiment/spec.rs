@@ -62,9 +62,9 @@ pub struct ExperimentSpec {
     /// The seeds: a count (seeds 0..n) or a list.
     #[serde(default = "default_seeds")]
     pub seeds: Seeds,
-    /// An optional sweep over one setting.
+    /// Optional sweeps over settings (one, or a list whose combinations are all run).
     #[serde(default)]
-    pub sweep: Option<Sweep>,
+    pub sweep: Option<Sweeps>,
     /// How the fitted models are evaluated.
     #[serde(default)]
     pub evaluation: Evaluation,
@@ -119,16 +119,62 @@ pub enum DataSource {
     },
 }
 
-/// A sweep over one setting of the experiment spec.
+/// A sweep over one setting of the experiment spec, or over whole patches of it.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
-    /// The setting's short name, used in variant names (`options=3`).
+    /// The setting's short name, used in variant names (`options-3`).
     pub name: String,
-    /// A JSON pointer into the experiment spec, e.g. `/model/options`.
-    pub path: String,
+    /// A JSON pointer into the experiment spec, e.g. `/model/options`. Without a path, each value
+    /// is a JSON merge patch of the whole spec (to change several settings together).
+    #[serde(default)]
+    pub path: Option<String>,
     /// The values; the first is the main variant.
     pub values: Vec<Value>,
+    /// Names of the values in variant names (default: the values themselves).
+    #[serde(default)]
+    pub labels: Option<Vec<String>>,
+}
+
+impl Sweep {
+    /// The label of value `i`.
+    pub fn label(&self, i: usize) -> String {
+        match &self.labels {
+            Some(l) => l.get(i).cloned().unwrap_or_else(|| i.to_string()),
+            None => self.values[i].to_string().trim_matches('"').to_string(),
+        }
+    }
+
+    /// Applies value `i` to an experiment spec.
+    pub fn apply(&self, i: usize, spec: &mut Value) -> Result<()> {
+        match &self.path {
+            Some(p) => set_pointer(spec, p, self.values[i].clone()),
+            None => {
+                merge_patch(spec, &self.values[i]);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// One sweep, or several whose variants are all combinations.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Sweeps {
+    /// One sweep.
+    One(Sweep),
+    /// Several sweeps (their cartesian product).
+    Many(Vec<Sweep>),
+}
+
+impl Sweeps {
+    /// The sweeps as a list.
+    pub fn list(&self) -> Vec<&Sweep> {
+        match self {
+            Sweeps::One(s) => vec![s],
+            Sweeps::Many(v) => v.iter().collect(),
+        }
+    }
 }
 
 /// How fitted models are evaluated.
@@ -273,13 +319,26 @@ impl ExperimentSpec {
                 }
             }
         }
-        if let Some(s) = &self.sweep {
+        for s in self.sweep.iter().flat_map(Sweeps::list) {
             if s.values.is_empty() {
                 return Err(SpecError::invalid(
-                    "sweep.values",
+                    format!("sweep {}", s.name),
                     "an empty sweep: give at least one value",
                 )
                 .into());
+            }
+            if let Some(l) = &s.labels {
+                if l.len() != s.values.len() {
+                    return Err(SpecError::invalid(
+                        format!("sweep {}", s.name),
+                        format!(
+                            "{} labels for {} values; give one label per value",
+                            l.len(),
+                            s.values.len()
+                        ),
+                    )
+                    .into());
+                }
             }
         }
         Ok(())
