@@ -19,6 +19,7 @@
 //! | termination | `constant` | β ≡ p, a fixed termination prior (Fig. 7a) ([`FixedTermination`]) |
 //! | sub-policy | `categorical` | a state-independent categorical over discrete actions ([`CategoricalSubPolicy`]) |
 //! | sub-policy | `softmax` | a categorical over discrete actions, logits linear in features ([`SoftmaxSubPolicy`]) |
+//! | sub-policy | `tabular` | a categorical over discrete actions per discrete state, closed form ([`TabularSubPolicy`]) |
 //! | sub-policy | `linear_gaussian` | a ~ N(W φ, Σ), full or diagonal Σ, weighted ridge least squares ([`LinearGaussian`]) |
 //!
 //! Each kind's module documents its spec fields, its fit (the equation it maximises), its
@@ -54,6 +55,7 @@ pub use features::tabular::TabularFeatures;
 pub use sub_policy::categorical::CategoricalSubPolicy;
 pub use sub_policy::linear_gaussian::{CovarianceKind, LinearGaussian};
 pub use sub_policy::softmax::SoftmaxSubPolicy;
+pub use sub_policy::tabular::TabularSubPolicy;
 pub use termination::constant::FixedTermination;
 pub use termination::logistic::LogisticTermination;
 pub use termination::tabular::TabularTermination;
@@ -130,6 +132,11 @@ pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
         "softmax",
         "a categorical over discrete actions with logits linear in the features",
         SoftmaxSubPolicy::build,
+    )?;
+    r.sub_policy(
+        "tabular",
+        "a categorical over discrete actions for each discrete state (the flat tabular policy)",
+        TabularSubPolicy::build,
     )?;
     r.sub_policy(
         "linear_gaussian",

@@ -65,6 +65,8 @@ optinf_framework::conformance_tests! {
 
     sub_policy categorical_sub_policy(
         "categorical", json!({}), component_context(Space::discrete(5), 2, Space::discrete(4)));
+    sub_policy tabular_sub_policy(
+        "tabular", json!({}), component_context(Space::discrete(5), 2, Space::discrete(4)));
     sub_policy softmax_sub_policy(
         "softmax", json!({}), component_context(cube(3), 2, Space::discrete(4)));
     sub_policy linear_gaussian_full(
@@ -75,6 +77,7 @@ optinf_framework::conformance_tests! {
 
     send_sync concrete_types_are_send_sync(
         optinf_components::TabularFeatures,
+        optinf_components::TabularSubPolicy,
         optinf_components::PolynomialFeatures,
         optinf_components::FourierFeatures,
         optinf_components::PeriodicFeatures,
@@ -110,6 +113,7 @@ fn every_registered_kind_is_covered() {
         ("termination", "constant"),
         ("sub_policy", "categorical"),
         ("sub_policy", "softmax"),
+        ("sub_policy", "tabular"),
         ("sub_policy", "linear_gaussian"),
     ];
     let registered: Vec<(&str, String)> =

@@ -1,8 +1,9 @@
 //! The reinforcement-learning loop of the paper's Table 1: L iterations; each samples M episodes
 //! from the current hierarchical policy, asks the weighter for RL weights w_t, and runs a few EM
-//! iterations whose M-step multiplies every weight by w_t (Sect. 3.2), with damping
-//! π̃ = α π_new + (1 − α) π_old (Sect. 5.2.1). The samples of the last `reuse` iterations form the
-//! batch.
+//! iterations whose M-step multiplies every weight by w_t (Sect. 3.2). The result of the EM update
+//! is then damped once, π̃ = α π_EM + (1 − α) π_old (Sect. 5.2.1: π is "the resulting policy of the
+//! EM update" and π̂ the previous policy), so the number of EM iterations and the damping do not
+//! interact. The samples of the last `reuse` iterations form the batch.
 //!
 //! Episode i of iteration l draws from its own random stream of the seed, so the samples do not
 //! depend on the number of threads; episodes run in parallel.
@@ -14,6 +15,7 @@ use optinf_framework::data::{Dataset, Trajectory};
 use optinf_framework::em::{Silent, run_em};
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Result, SpecError};
+use optinf_framework::model::ModelParameters;
 use optinf_framework::policy::ActionMode;
 use optinf_framework::rng::{seeded, streams};
 use optinf_framework::spec::EmSpec;
@@ -119,6 +121,9 @@ pub struct EpisodeStats {
     pub option_usage: Vec<f64>,
     /// Mean number of steps between changes of the active option.
     pub mean_duration: f64,
+    /// The length of every episode, in order (the per-episode steps to goal).
+    #[serde(default)]
+    pub lengths: Vec<usize>,
 }
 
 impl EpisodeStats {
@@ -150,6 +155,7 @@ impl EpisodeStats {
             terminated: episodes.iter().filter(|t| t.terminated()).count() as f64 / n,
             option_usage: usage.iter().map(|u| u / steps.max(1) as f64).collect(),
             mean_duration: steps as f64 / changes.max(1) as f64,
+            lengths: episodes.iter().map(Trajectory::len).collect(),
         }
     }
 }
@@ -209,6 +215,32 @@ pub fn sample_episodes(
         .collect()
 }
 
+/// α · new + (1 − α) · old, component by component (the damped update of Sect. 5.2.1, in each
+/// component's mixing coordinates, see [`optinf_framework::Parametric::parameters`]).
+fn mix(new: &ModelParameters, old: &ModelParameters, alpha: f64) -> ModelParameters {
+    let m = |n: &[f64], o: &[f64]| {
+        n.iter()
+            .zip(o)
+            .map(|(n, o)| alpha * n + (1.0 - alpha) * o)
+            .collect::<Vec<f64>>()
+    };
+    ModelParameters {
+        activation: m(&new.activation, &old.activation),
+        terminations: new
+            .terminations
+            .iter()
+            .zip(&old.terminations)
+            .map(|(n, o)| m(n, o))
+            .collect(),
+        sub_policies: new
+            .sub_policies
+            .iter()
+            .zip(&old.sub_policies)
+            .map(|(n, o)| m(n, o))
+            .collect(),
+    }
+}
+
 /// Runs the loop; returns every iteration's report.
 pub fn run_rl(
     model: &mut OptionModel,
@@ -223,10 +255,11 @@ pub fn run_rl(
     let probe = make_env()?;
     let (obs, act) = (probe.observation_space(), probe.action_space());
     drop(probe);
+    // EM runs undamped; the update as a whole is damped below.
     let em = EmSpec {
         iterations: settings.em_iterations,
         tolerance: 0.0,
-        damping: settings.damping,
+        damping: 1.0,
         min_option_mass: settings.min_option_mass,
         restarts: 1,
     };
@@ -255,7 +288,18 @@ pub fn run_rl(
         )?;
         let mut rng = seeded(seed, WEIGHTER_BASE + l as u64);
         let weights = weighter.weights(&batch, model, &mut rng)?;
-        let outcome = run_em(model, &batch, Some(&weights), &em, &mut Silent)?;
+        let before = model.snapshot();
+        let mut outcome = run_em(model, &batch, Some(&weights), &em, &mut Silent)?;
+        if settings.damping < 1.0 {
+            let after = model.snapshot();
+            model.restore(&mix(&after, &before, settings.damping))?;
+            // Score the batch under the damped model that the next iteration samples from.
+            let prepared = optinf_framework::em::PreparedData::new(model, &batch)?;
+            let ll = optinf_framework::em::e_step(model, &prepared)?.log_likelihood;
+            if let Some(last) = outcome.history.last_mut() {
+                last.log_likelihood = ll;
+            }
+        }
         let evaluate = settings.evaluation_episodes > 0
             && (l + 1 == settings.iterations
                 || (settings.evaluation_every > 0 && (l + 1) % settings.evaluation_every == 0));

@@ -3,3 +3,4 @@
 pub mod categorical;
 pub mod linear_gaussian;
 pub mod softmax;
+pub mod tabular;
