@@ -76,6 +76,9 @@ pub struct HiRepsSettings {
     /// L-BFGS iteration cap per solve.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
+    /// γ of the discounted-with-resets value constraint (see [`crate::reps::RepsSettings::discount`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discount: Option<f64>,
 }
 
 /// How κ is chosen.
@@ -108,6 +111,7 @@ impl HiRepsSettings {
             lambda_v: default_lambda_v(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
+            discount: None,
         }
     }
 
@@ -130,6 +134,7 @@ impl HiRepsSettings {
             self.tolerance,
             self.max_iterations,
         )?;
+        crate::reps::validate_discount(place, "hireps", self.discount)?;
         let bad = |m: String| Err(invalid_params(place, "hireps", m));
         match (self.kappa, self.kappa_factor) {
             (Some(_), Some(_)) => bad(
@@ -226,6 +231,7 @@ impl HiReps {
             &tr,
             &self.settings.value_features,
             &self.place,
+            self.settings.discount,
         )?;
         let resp = responsibilities(model, batch)?;
         let entropy_old = mean_entropy(&resp);

@@ -46,6 +46,12 @@ pub struct RepsSettings {
     /// L-BFGS iteration cap.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
+    /// γ of the discounted-with-resets variant (van Hoof et al. 2017; ALGORITHMS §4.1):
+    /// Δφ_i = γ φ(s'_i) − φ(s_i) + (1 − γ) φ̄_0, φ̄_0 the mean features of the batch's initial
+    /// states. It makes episodic data a stationary chain (a reset with probability 1 − γ per
+    /// step). Absent: the average-reward form Δφ_i = φ(s'_i) − φ(s_i).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discount: Option<f64>,
 }
 
 pub(crate) fn default_epsilon() -> f64 {
@@ -105,6 +111,7 @@ impl RepsSettings {
             lambda_v: default_lambda_v(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
+            discount: None,
         }
     }
 
@@ -118,17 +125,32 @@ impl RepsSettings {
             self.lambda_v,
             self.tolerance,
             self.max_iterations,
-        )
+        )?;
+        validate_discount(place, "reps", self.discount)
     }
 }
 
-/// The normalised value-feature differences Δφ_i of a batch, from the model's node `node`.
+/// Checks a `discount` setting.
+pub(crate) fn validate_discount(place: &str, kind: &str, discount: Option<f64>) -> Result<()> {
+    match discount {
+        Some(g) if !(g > 0.0 && g <= 1.0) => Err(invalid_params(
+            place,
+            kind,
+            format!("discount = {g} must be in (0, 1] (e.g. 0.99 for 100-step episodes)"),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The normalised value-feature differences Δφ_i of a batch, from the model's node `node`;
+/// with a `discount` γ, the discounted-with-resets form γ φ(s') − φ(s) + (1 − γ) φ̄_0.
 pub fn value_feature_differences(
     model: &OptionModel,
     batch: &Dataset,
     tr: &Transitions,
     node: &str,
     place: &str,
+    discount: Option<f64>,
 ) -> Result<DMatrix<f64>> {
     if model.observation_space() != batch.observation_space() {
         return Err(DataError::SpaceMismatch {
@@ -151,7 +173,21 @@ pub fn value_feature_differences(
             format!("value features of node `{node}` contain {v}; they must be finite"),
         ));
     }
-    Ok(normalized_feature_differences(&phi, &next_phi))
+    let Some(gamma) = discount else {
+        return Ok(normalized_feature_differences(&phi, &next_phi));
+    };
+    // φ̄_0: the mean features of the first state of every trajectory.
+    let d = batch.observation_space().dim();
+    let mut starts = DMatrix::zeros(batch.len(), d);
+    for (i, t) in batch.trajectories().iter().enumerate() {
+        starts.row_mut(i).copy_from(&t.states().row(0));
+    }
+    let phi0 = model.features(&starts)?.get(r).row_mean();
+    let mut target = next_phi * gamma;
+    for mut row in target.row_iter_mut() {
+        row += &phi0 * (1.0 - gamma);
+    }
+    Ok(normalized_feature_differences(&phi, &target))
 }
 
 /// The REPS weighter.
@@ -201,6 +237,7 @@ impl Weighter for Reps {
             &tr,
             &self.settings.value_features,
             &self.place,
+            self.settings.discount,
         )?;
         let problem = RepsProblem {
             rewards: tr.rewards(),
