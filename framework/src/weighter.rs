@@ -8,9 +8,13 @@ use nalgebra::DVector;
 use rand::Rng;
 use serde_json::Value;
 
+use nalgebra::DMatrix;
+
 use crate::data::Dataset;
+use crate::em::{PreparedData, e_step};
 use crate::error::{Error, Result};
 use crate::model::OptionModel;
+use crate::space::Space;
 
 /// The RL weights of a batch, as log-weights: advantages of ±70 give weights spanning 60 orders of
 /// magnitude, so they are carried in log space and shifted before exponentiating.
@@ -84,16 +88,75 @@ impl RlWeights {
     }
 }
 
+/// What a weighter may ask of the current option model: its spaces, the features of a named
+/// node, and the E-step's option posteriors. A narrow, object-safe view, so that a weighter
+/// compiled into a plugin sees the host's model through the plugin boundary exactly as a
+/// built-in one does.
+pub trait ModelView {
+    /// Number of options K.
+    fn options(&self) -> usize;
+
+    /// The observation space.
+    fn observation_space(&self) -> &Space;
+
+    /// The action space.
+    fn action_space(&self) -> &Space;
+
+    /// φ of the feature node `node` (or `state`) for a `T × d` batch of states; an unknown node is
+    /// a spec error naming `place` and the known nodes.
+    fn node_features(&self, node: &str, states: &DMatrix<f64>, place: &str)
+    -> Result<DMatrix<f64>>;
+
+    /// p(o_t = o | τ) for every step of every trajectory of `batch` (one `T_i × K` matrix each),
+    /// from the structured forward–backward recursion.
+    fn option_posteriors(&self, batch: &Dataset) -> Result<Vec<DMatrix<f64>>>;
+}
+
+impl ModelView for OptionModel {
+    fn options(&self) -> usize {
+        OptionModel::options(self)
+    }
+
+    fn observation_space(&self) -> &Space {
+        OptionModel::observation_space(self)
+    }
+
+    fn action_space(&self) -> &Space {
+        OptionModel::action_space(self)
+    }
+
+    fn node_features(
+        &self,
+        node: &str,
+        states: &DMatrix<f64>,
+        place: &str,
+    ) -> Result<DMatrix<f64>> {
+        let r = self.graph().resolve(node, place)?;
+        Ok(self.features(states)?.get(r).clone())
+    }
+
+    fn option_posteriors(&self, batch: &Dataset) -> Result<Vec<DMatrix<f64>>> {
+        let prepared = PreparedData::new(self, batch)?;
+        let e = e_step(self, &prepared)?;
+        let k = OptionModel::options(self);
+        Ok(e.posteriors
+            .iter()
+            .map(|p| DMatrix::from_fn(p.steps(), k, |t, o| p.option_marginal(t, o)))
+            .collect())
+    }
+}
+
 /// A reinforcement learner that proposes RL weights for a batch of rollouts.
 pub trait Weighter: Send + Debug {
     /// The registered kind, e.g. `lspi`.
     fn kind(&self) -> &str;
 
-    /// RL weights for every step of `batch` (which carries rewards), given the current model.
+    /// RL weights for every step of `batch` (which carries rewards), given a view of the current
+    /// model.
     fn weights(
         &mut self,
         batch: &Dataset,
-        model: &OptionModel,
+        model: &dyn ModelView,
         rng: &mut dyn Rng,
     ) -> Result<RlWeights>;
 

@@ -32,10 +32,10 @@ use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
-use optinf_framework::em::{PreparedData, e_step};
+
 use optinf_framework::error::{Error, Result};
-use optinf_framework::model::OptionModel;
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -154,21 +154,26 @@ impl HiRepsSettings {
 
 /// The responsibilities p̃(o | s_t, a_t) = p(o_t = o | τ) of every step of `batch`, stacked
 /// (`N × K`, rows renormalised to sum to 1), from the model's E-step.
-pub fn responsibilities(model: &OptionModel, batch: &Dataset) -> Result<DMatrix<f64>> {
-    let prepared = PreparedData::new(model, batch)?;
-    let estep = e_step(model, &prepared)?;
+pub fn responsibilities(model: &dyn ModelView, batch: &Dataset) -> Result<DMatrix<f64>> {
+    let posteriors = model.option_posteriors(batch)?;
     let k = model.options();
-    let mut out = DMatrix::zeros(prepared.total_steps(), k);
+    let total_steps: usize = posteriors.iter().map(|p| p.nrows()).sum();
+    let mut out = DMatrix::zeros(total_steps, k);
     let mut row = 0;
-    for p in &estep.posteriors {
-        for t in 0..p.steps() {
-            let total: f64 = (0..k).map(|o| p.option_marginal(t, o)).sum();
+    for p in &posteriors {
+        if p.ncols() != k {
+            return Err(Error::input(
+                "hireps",
+                format!(
+                    "option posteriors have {} columns for {k} options",
+                    p.ncols()
+                ),
+            ));
+        }
+        for t in 0..p.nrows() {
+            let total: f64 = (0..k).map(|o| p[(t, o)]).sum();
             for o in 0..k {
-                out[(row, o)] = if total > 0.0 {
-                    p.option_marginal(t, o) / total
-                } else {
-                    0.0
-                };
+                out[(row, o)] = if total > 0.0 { p[(t, o)] / total } else { 0.0 };
             }
             row += 1;
         }
@@ -222,7 +227,7 @@ impl HiReps {
     pub fn solve(
         &self,
         batch: &Dataset,
-        model: &OptionModel,
+        model: &dyn ModelView,
     ) -> Result<(Transitions, HiRepsSolution, f64, f64)> {
         let tr = Transitions::from_dataset(batch, &self.place)?;
         let dphi = value_feature_differences(
@@ -263,7 +268,7 @@ impl Weighter for HiReps {
     fn weights(
         &mut self,
         batch: &Dataset,
-        model: &OptionModel,
+        model: &dyn ModelView,
         _rng: &mut dyn Rng,
     ) -> Result<RlWeights> {
         let (tr, sol, kappa, entropy_old) = self.solve(batch, model)?;

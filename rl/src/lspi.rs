@@ -24,9 +24,9 @@ use std::collections::BTreeMap;
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::data::Dataset;
 use optinf_framework::error::{Error, Result};
-use optinf_framework::model::OptionModel;
 use optinf_framework::registry::{Params, WeighterContext};
 use optinf_framework::space::Space;
+use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -382,7 +382,7 @@ impl Lspi {
     }
 
     /// Runs LSPI on a batch (the model supplies the feature node, if any).
-    pub fn fit(&self, batch: &Dataset, model: &OptionModel) -> Result<(Transitions, LspiResult)> {
+    pub fn fit(&self, batch: &Dataset, model: &dyn ModelView) -> Result<(Transitions, LspiResult)> {
         check_batch_spaces(
             batch,
             &self.observation_space,
@@ -406,11 +406,9 @@ impl Lspi {
                         ),
                     ));
                 }
-                let r = model
-                    .graph()
-                    .resolve(node, &format!("{}: features", self.place))?;
-                let psi = model.features(tr.states())?.get(r).clone();
-                let next_psi = model.features(tr.next_states())?.get(r).clone();
+                let node_place = format!("{}: features", self.place);
+                let psi = model.node_features(node, tr.states(), &node_place)?;
+                let next_psi = model.node_features(node, tr.next_states(), &node_place)?;
                 lspi_dense(
                     &tr,
                     &psi,
@@ -433,7 +431,7 @@ impl Weighter for Lspi {
     fn weights(
         &mut self,
         batch: &Dataset,
-        model: &OptionModel,
+        model: &dyn ModelView,
         _rng: &mut dyn Rng,
     ) -> Result<RlWeights> {
         let (tr, res) = self.fit(batch, model)?;

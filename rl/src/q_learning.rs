@@ -20,8 +20,8 @@ use std::collections::BTreeMap;
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
 use optinf_framework::error::Result;
-use optinf_framework::model::OptionModel;
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -204,7 +204,7 @@ impl Weighter for QLearning {
     fn weights(
         &mut self,
         batch: &Dataset,
-        _model: &OptionModel,
+        _model: &dyn ModelView,
         _rng: &mut dyn Rng,
     ) -> Result<RlWeights> {
         check_batch_spaces(

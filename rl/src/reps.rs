@@ -17,8 +17,8 @@ use std::collections::BTreeMap;
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
 use optinf_framework::error::{DataError, Error, Result};
-use optinf_framework::model::OptionModel;
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -145,7 +145,7 @@ pub(crate) fn validate_discount(place: &str, kind: &str, discount: Option<f64>) 
 /// The normalised value-feature differences Δφ_i of a batch, from the model's node `node`;
 /// with a `discount` γ, the discounted-with-resets form γ φ(s') − φ(s) + (1 − γ) φ̄_0.
 pub fn value_feature_differences(
-    model: &OptionModel,
+    model: &dyn ModelView,
     batch: &Dataset,
     tr: &Transitions,
     node: &str,
@@ -162,11 +162,9 @@ pub fn value_feature_differences(
         }
         .into());
     }
-    let r = model
-        .graph()
-        .resolve(node, &format!("{place}: value_features"))?;
-    let phi = model.features(tr.states())?.get(r).clone();
-    let next_phi = model.features(tr.next_states())?.get(r).clone();
+    let node_place = format!("{place}: value_features");
+    let phi = model.node_features(node, tr.states(), &node_place)?;
+    let next_phi = model.node_features(node, tr.next_states(), &node_place)?;
     if let Some(v) = phi.iter().chain(next_phi.iter()).find(|v| !v.is_finite()) {
         return Err(Error::input(
             place,
@@ -182,7 +180,7 @@ pub fn value_feature_differences(
     for (i, t) in batch.trajectories().iter().enumerate() {
         starts.row_mut(i).copy_from(&t.states().row(0));
     }
-    let phi0 = model.features(&starts)?.get(r).row_mean();
+    let phi0 = model.node_features(node, &starts, &node_place)?.row_mean();
     let mut target = next_phi * gamma;
     for mut row in target.row_iter_mut() {
         row += &phi0 * (1.0 - gamma);
@@ -227,7 +225,7 @@ impl Weighter for Reps {
     fn weights(
         &mut self,
         batch: &Dataset,
-        model: &OptionModel,
+        model: &dyn ModelView,
         _rng: &mut dyn Rng,
     ) -> Result<RlWeights> {
         let tr = Transitions::from_dataset(batch, &self.place)?;

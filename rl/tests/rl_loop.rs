@@ -7,6 +7,7 @@ use nalgebra::DVector;
 use optinf_framework::em::initialize;
 use optinf_framework::registry::{EnvironmentContext, Registry};
 use optinf_framework::spec::InitSpec;
+use optinf_framework::weighter::ModelView;
 use optinf_framework::{Dataset, OptionModel, Result, RlWeights, Weighter};
 use optinf_rl::rl_loop::{RlSettings, run_rl};
 use rand::Rng;
@@ -22,7 +23,12 @@ impl Weighter for RewardToGo {
     fn kind(&self) -> &str {
         "reward_to_go"
     }
-    fn weights(&mut self, batch: &Dataset, _: &OptionModel, _: &mut dyn Rng) -> Result<RlWeights> {
+    fn weights(
+        &mut self,
+        batch: &Dataset,
+        _: &dyn ModelView,
+        _: &mut dyn Rng,
+    ) -> Result<RlWeights> {
         let w = batch
             .trajectories()
             .iter()

@@ -99,7 +99,7 @@ fn the_kit_catches_a_broken_weighter() {
         fn weights(
             &mut self,
             batch: &Dataset,
-            _: &OptionModel,
+            _: &dyn optinf_framework::weighter::ModelView,
             _: &mut dyn rand::Rng,
         ) -> optinf_framework::Result<RlWeights> {
             if batch.trajectories()[0].rewards().is_none() {
