@@ -30,6 +30,7 @@
 //! ```
 
 pub mod advantage;
+pub mod baselines;
 pub mod dual;
 pub mod hireps;
 pub mod lspi;
