@@ -13,7 +13,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let episodes: usize = args.get(1).map_or(Ok(200), |s| s.parse())?;
     let seed: u64 = args.get(2).map_or(Ok(1), |s| s.parse())?;
-    let marks: Vec<usize> = [1, 10, 50, 100, 200].into_iter().filter(|&e| e <= episodes).collect();
+    let marks: Vec<usize> = [1, 10, 50, 100, 200]
+        .into_iter()
+        .filter(|&e| e <= episodes)
+        .collect();
     println!("episodes {episodes}, seed {seed}");
     print!("| map | method |");
     for m in &marks {
@@ -22,7 +25,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(" mean last 10 | options | wall s |");
     for map in ["two_rooms", "corridors", "obstacles"] {
         let world = GridWorld::named(map)?;
-        for spec in [BaselineSpec::q_learning(), BaselineSpec::q_cut(), BaselineSpec::l_cut()] {
+        for spec in [
+            BaselineSpec::q_learning(),
+            BaselineSpec::q_cut(),
+            BaselineSpec::l_cut(),
+        ] {
             let t0 = Instant::now();
             let run = run_baseline(&spec, &world, episodes, seed)?;
             let wall = t0.elapsed().as_secs_f64();
@@ -44,10 +51,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             format!("({r},{c})")
                         })
                         .collect();
-                    format!("ep {}: |I|={} T={}", o.episode, o.initiation.len(), cells.join(""))
+                    format!(
+                        "ep {}: |I|={} T={}",
+                        o.episode,
+                        o.initiation.len(),
+                        cells.join("")
+                    )
                 })
                 .collect();
-            println!(" {mean:.1} | {} | {wall:.2} |", if opts.is_empty() { "none".into() } else { opts.join("; ") });
+            println!(
+                " {mean:.1} | {} | {wall:.2} |",
+                if opts.is_empty() {
+                    "none".into()
+                } else {
+                    opts.join("; ")
+                }
+            );
         }
     }
     Ok(())

@@ -30,7 +30,10 @@ fn all_cuts(n: usize, arcs: &[(usize, usize, f64)], s: usize, t: usize) -> Vec<(
 
 /// A random graph: `n` in 2..=10 vertices, each ordered pair an arc with probability `density`
 /// (some pairs twice: parallel arcs), capacities from `cap`.
-fn random_graph(rng: &mut impl Rng, cap: &dyn Fn(&mut dyn Rng) -> f64) -> (usize, Vec<(usize, usize, f64)>, usize, usize) {
+fn random_graph(
+    rng: &mut impl Rng,
+    cap: &dyn Fn(&mut dyn Rng) -> f64,
+) -> (usize, Vec<(usize, usize, f64)>, usize, usize) {
     let n = rng.random_range(2..=10);
     let density = rng.random_range(0.15..0.9);
     let mut arcs = Vec::new();
@@ -63,15 +66,35 @@ fn check(family: &str, trials: usize, exact_ties: bool, cap: &dyn Fn(&mut dyn Rn
         let cuts = all_cuts(n, &arcs, s, t);
         let best = cuts.iter().map(|c| c.0).fold(f64::INFINITY, f64::min);
         let scale = 1.0 + best.abs();
-        assert!((cut.flow - best).abs() <= 1e-9 * scale, "{family} {trial}: flow {} vs brute force {best}", cut.flow);
-        assert!((cut.value - best).abs() <= 1e-9 * scale, "{family} {trial}: cut {} vs brute force {best}", cut.value);
-        assert!(cut.source_side[s] && !cut.source_side[t], "{family} {trial}: s and t on the wrong sides");
+        assert!(
+            (cut.flow - best).abs() <= 1e-9 * scale,
+            "{family} {trial}: flow {} vs brute force {best}",
+            cut.flow
+        );
+        assert!(
+            (cut.value - best).abs() <= 1e-9 * scale,
+            "{family} {trial}: cut {} vs brute force {best}",
+            cut.value
+        );
+        assert!(
+            cut.source_side[s] && !cut.source_side[t],
+            "{family} {trial}: s and t on the wrong sides"
+        );
         if exact_ties {
             // The residual-reachable side is the smallest source side of all minimum cuts: the
             // intersection of every minimum cut's source side (min cuts are closed under ∩).
-            let smallest = cuts.iter().filter(|c| c.0 <= best + 1e-9).fold(u32::MAX, |acc, c| acc & c.1);
-            let ours: u32 = (0..n).filter(|&v| cut.source_side[v]).map(|v| 1u32 << v).sum();
-            assert_eq!(ours, smallest, "{family} {trial}: source side {ours:b}, smallest minimum side {smallest:b}");
+            let smallest = cuts
+                .iter()
+                .filter(|c| c.0 <= best + 1e-9)
+                .fold(u32::MAX, |acc, c| acc & c.1);
+            let ours: u32 = (0..n)
+                .filter(|&v| cut.source_side[v])
+                .map(|v| 1u32 << v)
+                .sum();
+            assert_eq!(
+                ours, smallest,
+                "{family} {trial}: source side {ours:b}, smallest minimum side {smallest:b}"
+            );
         }
         if best > 0.0 {
             positive += 1;
@@ -89,7 +112,9 @@ fn dinic_equals_the_brute_force_min_cut_on_continuous_capacities() {
 #[test]
 fn dinic_equals_the_brute_force_min_cut_on_relative_frequencies() {
     // Q-Cut's capacities are counts over totals, e.g. 1/3 and 2/7 (inexact in binary).
-    check("k/m", 300, false, &|r| r.random_range(1..6) as f64 / r.random_range(6..12) as f64);
+    check("k/m", 300, false, &|r| {
+        r.random_range(1..6) as f64 / r.random_range(6..12) as f64
+    });
 }
 
 #[test]

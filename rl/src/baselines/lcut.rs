@@ -3,12 +3,12 @@
 //! each state lies on the boundary of an accepted split, and make states that are hit
 //! consistently into subgoals with an option each.
 //!
-//! * Window (§3.1 **[OURS]**): the transitions of the episode just ended, at most the last `h_max`.
-//! * Accept a split iff `NCut ≤ t_c` (§3.3 **[OURS]** 0.1).
-//! * Hits (§3.4 **[MEM]**; defaults from third-party code, unverified): `n_v(s) += 1` for every
+//! * Window (§3.1 **\[OURS\]**): the transitions of the episode just ended, at most the last `h_max`.
+//! * Accept a split iff `NCut ≤ t_c` (§3.3 **\[OURS\]** 0.1).
+//! * Hits (§3.4 **\[MEM\]**; defaults from third-party code, unverified): `n_v(s) += 1` for every
 //!   state of the local graph; `n_h(s) += 1` for every endpoint of a cut edge of an accepted split.
 //!   `s` passes when `n_v(s) ≥ t_o` and `n_h(s)/n_v(s) ≥ t_p`.
-//! * Neighbour suppression (§3.4 **[OURS]**, flag `neighbour_suppression`): among passing states
+//! * Neighbour suppression (§3.4 **\[OURS\]**, flag `neighbour_suppression`): among passing states
 //!   that are adjacent in the global observed transition graph, only the one with the largest
 //!   `n_h/n_v` (ties: larger `n_h`, then the smaller state) is kept; and (our extension, same
 //!   flag) a state adjacent to an existing subgoal is not made a new one — the door's neighbour

@@ -1,4 +1,4 @@
-//! Exact s–t maximum flow and minimum cut on `f64` capacities (ALGORITHMS §2.3 **[SRC]**:
+//! Exact s–t maximum flow and minimum cut on `f64` capacities (ALGORITHMS §2.3 **\[SRC\]**:
 //! any exact max-flow algorithm; the Q-Cut paper used Goldberg–Tarjan preflow-push).
 //!
 //! Dinic's algorithm: breadth-first level graphs over arcs with residual capacity `> tol`, then a

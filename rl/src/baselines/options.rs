@@ -1,4 +1,4 @@
-//! Deterministic options `o = (I_o, π_o, β_o)` (ALGORITHMS §1.1 **[STD]**: Sutton, Precup & Singh
+//! Deterministic options `o = (I_o, π_o, β_o)` (ALGORITHMS §1.1 **\[STD\]**: Sutton, Precup & Singh
 //! 1999) with a target set `T_o`: `β_o(s) = 1` if `s ∈ T_o` or `s ∉ I_o`, else 0. A primitive
 //! action is not stored here: the learner treats choices `0..4` as the primitives and choice
 //! `4 + k` as option `k` of the [`OptionSet`].

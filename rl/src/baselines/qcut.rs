@@ -2,24 +2,24 @@
 //! with an s–t minimum cut, accept cuts that pass the ratio-cut test, and turn each accepted cut
 //! into an option "reach the cut from `N_s`" learned by experience replay.
 //!
-//! * Graph (§2.2 **[SRC]**): the visited states; arcs `i → j` (`i ≠ j`) with capacity
+//! * Graph (§2.2 **\[SRC\]**): the visited states; arcs `i → j` (`i ≠ j`) with capacity
 //!   `n(i, j) / n(i)`, `n(i)` counting self-transitions ([`TransitionCounts`]).
 //! * Cut (§2.3): exact max-flow ([`min_cut`], tolerance 1e-12); `N_s` = the states reachable from
 //!   the source in the residual graph. Source: the start state, or a super-source over every
-//!   observed start state (arcs of capacity `1 + Σ c`, larger than any cut). Sink (**[OURS]**):
+//!   observed start state (arcs of capacity `1 + Σ c`, larger than any cut). Sink (**\[OURS\]**):
 //!   the goal once visited, else the visited state farthest from the source in BFS hops (ties:
 //!   the smaller index).
-//! * Acceptance (§2.4 **[MEM]** criterion, **[OURS]** thresholds): `|N_s||N_t| / c ≥ q_min |V|`
+//! * Acceptance (§2.4 **\[MEM\]** criterion, **\[OURS\]** thresholds): `|N_s||N_t| / c ≥ q_min |V|`
 //!   and `min(|N_s|, |N_t|) ≥ n_min = max(n_min_floor, ⌈n_min_fraction · |V|⌉)`, `|V|` the
 //!   number of vertices of the graph cut. Optional: `extra_sinks` more sinks (the farthest
 //!   states; §2.4 suggests 3), keeping the accepted cut of smallest `RC = c / (|N_s||N_t|)`.
 //! * Option (§2.5): `T_o` = heads of the cut arcs, `I_o = N_s \ T_o`, policy by replay (§1.5) on
 //!   the stored history. Skipped as a duplicate when `T_o` equals or touches the target set of an
-//!   earlier option (**[OURS]**: a target equal or adjacent — an observed arc either way — to an
+//!   earlier option (**\[OURS\]**: a target equal or adjacent — an observed arc either way — to an
 //!   earlier target).
-//! * Schedule (§2.6 **[OURS]**): after every `k_cut` episodes once the goal has been reached,
+//! * Schedule (§2.6 **\[OURS\]**): after every `k_cut` episodes once the goal has been reached,
 //!   until `n_opt_max` options exist or `max_failed_tries` tries in a row created none.
-//! * Segmented Q-Cut (§2.7 **[MEM]**/**[OURS]**, flag `segmented`): after an accepted cut of a
+//! * Segmented Q-Cut (§2.7 **\[MEM\]**/**\[OURS\]**, flag `segmented`): after an accepted cut of a
 //!   segment, cut its sink side (super-source over `T_o`; sink the goal if inside, else the
 //!   farthest state) and its source side (the same source; sink the farthest state that is not a
 //!   tail of a cut arc), each on the induced subgraph with capacities `n(i, j) / n_Σ(i)` from the
@@ -41,7 +41,7 @@ use super::maxflow::{DEFAULT_TOLERANCE, min_cut};
 use super::options::GridOption;
 use super::replay::{ReplaySettings, SubTask, learn_option_policy};
 
-/// Q-Cut's settings (ALGORITHMS §2.4–2.7; defaults §8, all **[OURS]**).
+/// Q-Cut's settings (ALGORITHMS §2.4–2.7; defaults §8, all **\[OURS\]**).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QCutSettings {

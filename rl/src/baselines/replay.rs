@@ -1,5 +1,5 @@
 //! Learning an option's policy by experience replay on stored transitions (Lin 1992; ALGORITHMS
-//! §1.5 — **[MEM]** for its use in Q-Cut and L-Cut, **[OURS]** for the details).
+//! §1.5 — **\[MEM\]** for its use in Q-Cut and L-Cut, **\[OURS\]** for the details).
 //!
 //! The option's sub-task over its initiation set `I_o` and target set `T_o`:
 //!
@@ -17,7 +17,7 @@
 //!   `α_replay` over the stored transitions with `s ∈ I_o`, each pass in reverse time order.
 //!
 //! `π_o(s) = argmax_a Q_o(s, a)`, ties broken by the given seeded RNG; a state of `I_o` without
-//! stored transitions gets a random action. The policy is then frozen (§1.5 **[OURS]**).
+//! stored transitions gets a random action. The policy is then frozen (§1.5 **\[OURS\]**).
 
 use std::collections::BTreeMap;
 
@@ -38,7 +38,7 @@ pub enum ReplayMethod {
     ReverseSweeps,
 }
 
-/// The replay settings (ALGORITHMS §1.5; defaults §8, all **[OURS]**).
+/// The replay settings (ALGORITHMS §1.5; defaults §8, all **\[OURS\]**).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReplaySettings {
@@ -229,6 +229,9 @@ fn max4(row: &[f64; N_ACTIONS]) -> f64 {
     row.iter().copied().fold(f64::NEG_INFINITY, f64::max)
 }
 
+/// One successor of an empirical `(s, a)`: `(s', P̂(s'|s, a), r̃, terminal)`.
+type ModelEntry = (usize, f64, f64, bool);
+
 /// Value iteration on the empirical model; returns the sweeps done.
 fn value_iteration(
     relevant: &[&Transition],
@@ -245,7 +248,7 @@ fn value_iteration(
             .entry(t.next)
             .or_insert(0) += 1;
     }
-    let model: Vec<((usize, usize), Vec<(usize, f64, f64, bool)>)> = counts
+    let model: Vec<((usize, usize), Vec<ModelEntry>)> = counts
         .into_iter()
         .map(|(sa, next)| {
             let n: u64 = next.values().sum();

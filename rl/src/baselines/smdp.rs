@@ -1,4 +1,4 @@
-//! SMDP ("macro") Q-learning over primitives and options (ALGORITHMS §1.3 **[STD]**: Sutton,
+//! SMDP ("macro") Q-learning over primitives and options (ALGORITHMS §1.3 **\[STD\]**: Sutton,
 //! Precup & Singh 1999; McGovern, Sutton & Fagg 1997), with the optional one-step updates inside
 //! options (§1.3 `update_primitives_inside_options`) and intra-option learning (§1.4).
 //!
@@ -18,7 +18,7 @@
 //! When `intra_option` is on, after every primitive transition `(s, a, r, s')` every option with
 //! `s ∈ I_o` and `π_o(s) = a` — the executing one included — gets the intra-option update of
 //! §1.4; the SMDP update of the executing option is applied as well ("Macro-Q plus intra-option",
-//! §1.4 **[MEM]**).
+//! §1.4 **\[MEM\]**).
 
 use rand::Rng;
 
@@ -186,8 +186,7 @@ impl Agent {
             out.option_calls += 1;
             let s0 = s;
             let (mut big_r, mut discount, mut steps) = (0.0, 1.0, 0usize);
-            loop {
-                let Some(o) = self.options.get(k) else { break };
+            while let Some(o) = self.options.get(k) {
                 let a = o.action(s);
                 let t = out.transitions.len() + 1;
                 let (next, reward, done) = dynamics.step(s, a, t, env_rng);
