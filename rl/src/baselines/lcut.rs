@@ -12,7 +12,8 @@
 //!   that are adjacent in the global observed transition graph, only the one with the largest
 //!   `n_h/n_v` (ties: larger `n_h`, then the smaller state) is kept; and (our extension, same
 //!   flag) a state adjacent to an existing subgoal is not made a new one — the door's neighbour
-//!   is the same bottleneck as the door. The goal and existing subgoals are never new subgoals.
+//!   is the same bottleneck as the door. The goal and existing subgoals are never new subgoals
+//!   (the goal still takes part in the comparison when it passes the test).
 //! * Option (§3.5): `T_o = {g}`; `I_o` = the union of the vertex sets of the (at most `m_i`)
 //!   most recent local graphs in which `g` was hit, minus `g`; policy by replay (§1.5) on the
 //!   last `replay_episodes` episodes; created once, when `g` first passes; never deleted.
@@ -50,6 +51,11 @@ pub struct LCutSettings {
     pub replay_episodes: usize,
     /// Neighbour suppression on or off (on).
     pub neighbour_suppression: bool,
+    /// Not in ALGORITHMS (opt-in, default 0 = its rule: only the goal itself is excluded):
+    /// states within this many hops of the goal in the observed graph are never subgoals. With
+    /// the defaults L-Cut puts a subgoal 1–2 cells from the goal in every run on the three maps
+    /// (see the crate README); this switch lets that effect be measured.
+    pub goal_exclusion_hops: usize,
 }
 
 impl Default for LCutSettings {
@@ -62,6 +68,7 @@ impl Default for LCutSettings {
             m_i: 10,
             replay_episodes: 50,
             neighbour_suppression: true,
+            goal_exclusion_hops: 0,
         }
     }
 }
@@ -188,9 +195,15 @@ impl LCutDiscovery {
     }
 
     /// Builds and splits the local graph of `window` (the last `h_max` of it) and counts the hits.
+    /// Transitions naming a state outside the `cells` states are left out.
     pub fn observe_window(&mut self, window: &[Transition]) -> LocalCutReport {
-        let window = &window[window.len().saturating_sub(self.settings.h_max)..];
-        let graph = LocalGraph::from_window(window);
+        let cells = self.n_v.len();
+        let window: Vec<Transition> = window[window.len().saturating_sub(self.settings.h_max)..]
+            .iter()
+            .filter(|t| t.state < cells && t.next < cells)
+            .copied()
+            .collect();
+        let graph = LocalGraph::from_window(&window);
         self.local_graphs += 1;
         let id = self.graphs.len();
         for &s in graph.vertices() {
@@ -236,9 +249,10 @@ impl LCutDiscovery {
                 || (ra == rb
                     && (self.n_h[a] > self.n_h[b] || (self.n_h[a] == self.n_h[b] && a < b)))
         };
+        let near_goal = self.near_goal();
         passing
             .into_iter()
-            .filter(|&s| s != self.goal && !self.subgoals.contains(&s))
+            .filter(|&s| s != self.goal && !near_goal[s] && !self.subgoals.contains(&s))
             .filter(|&s| {
                 if !self.settings.neighbour_suppression {
                     return true;
@@ -249,6 +263,30 @@ impl LCutDiscovery {
                 })
             })
             .collect()
+    }
+
+    /// States within `goal_exclusion_hops` observed hops (either direction) of the goal.
+    fn near_goal(&self) -> Vec<bool> {
+        let cells = self.n_v.len();
+        let mut near = vec![false; cells];
+        if self.goal >= cells {
+            return near;
+        }
+        near[self.goal] = true;
+        let mut frontier = vec![self.goal];
+        for _ in 0..self.settings.goal_exclusion_hops {
+            let mut next = Vec::new();
+            for &u in &frontier {
+                for v in self.counts.neighbours(u) {
+                    if !near[v] {
+                        near[v] = true;
+                        next.push(v);
+                    }
+                }
+            }
+            frontier = next;
+        }
+        near
     }
 
     /// Records an episode (0-based index `episode`), splits its local graph and creates the options
@@ -337,5 +375,67 @@ impl LCutDiscovery {
             }),
         };
         Ok(Some(NewOption { option, info }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tr(state: usize, next: usize) -> Transition {
+        Transition {
+            state,
+            action: 0,
+            reward: -1.0,
+            next,
+            done: false,
+        }
+    }
+
+    /// A path 0 – 1 – … – 7 with goal 7, every state visited 10 times and hit `hits[s]` times.
+    fn discovery(settings: LCutSettings, hits: [usize; 8]) -> LCutDiscovery {
+        let mut l = LCutDiscovery::new(settings, ReplaySettings::default(), 8, 7);
+        let walk: Vec<Transition> = (0..7).map(|s| tr(s, s + 1)).collect();
+        l.counts.add_all(&walk);
+        for s in 0..8 {
+            l.n_v[s] = 10;
+            l.n_h[s] = hits[s];
+        }
+        l
+    }
+
+    #[test]
+    fn the_test_suppresses_weaker_neighbours_and_never_picks_the_goal() {
+        // Passing (ratio ≥ 0.25): 2 (0.5), 3 (0.3), 5 (0.4), 7 (the goal, 0.9).
+        let hits = [0, 1, 5, 3, 0, 4, 0, 9];
+        let l = discovery(LCutSettings::default(), hits);
+        assert_eq!(l.new_subgoals(), [2, 5]);
+        let off = LCutSettings {
+            neighbour_suppression: false,
+            ..LCutSettings::default()
+        };
+        assert_eq!(discovery(off, hits).new_subgoals(), [2, 3, 5]);
+        let strict = LCutSettings {
+            t_o: 11,
+            ..LCutSettings::default()
+        };
+        assert!(discovery(strict, hits).new_subgoals().is_empty());
+    }
+
+    #[test]
+    fn goal_exclusion_hops_keeps_subgoals_away_from_the_goal() {
+        let hits = [0, 0, 5, 0, 0, 0, 4, 0];
+        let l = discovery(LCutSettings::default(), hits);
+        assert_eq!(l.new_subgoals(), [2, 6]);
+        // A passing goal with a higher ratio suppresses its neighbour like any passing state.
+        assert_eq!(
+            discovery(LCutSettings::default(), [0, 0, 5, 0, 0, 0, 4, 9]).new_subgoals(),
+            [2]
+        );
+        let far = LCutSettings {
+            goal_exclusion_hops: 1,
+            ..LCutSettings::default()
+        };
+        assert_eq!(discovery(far, hits).new_subgoals(), [2]);
     }
 }
