@@ -397,10 +397,8 @@ mod tests {
         let mut l = LCutDiscovery::new(settings, ReplaySettings::default(), 8, 7);
         let walk: Vec<Transition> = (0..7).map(|s| tr(s, s + 1)).collect();
         l.counts.add_all(&walk);
-        for s in 0..8 {
-            l.n_v[s] = 10;
-            l.n_h[s] = hits[s];
-        }
+        l.n_v = vec![10; 8];
+        l.n_h = hits.to_vec();
         l
     }
 
