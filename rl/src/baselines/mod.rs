@@ -344,6 +344,17 @@ mod tests {
     }
 
     #[test]
+    fn public_types_are_send_and_sync() {
+        fn check<T: Send + Sync + Unpin>() {}
+        check::<BaselineSpec>();
+        check::<BaselineRun>();
+        check::<DiscoveredOption>();
+        check::<QCutDiscovery>();
+        check::<LCutDiscovery>();
+        check::<Agent>();
+    }
+
+    #[test]
     fn zero_episodes_is_an_error() {
         let world = GridWorld::named("two_rooms").unwrap();
         assert!(run_baseline(&BaselineSpec::q_learning(), &world, 0, 1).is_err());
