@@ -595,3 +595,94 @@ impl QCutDiscovery {
         Ok(NewOption { option, info })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two "rooms" {0, 1, 2} and {4, 5, 6} (dense traffic inside) joined through state 3.
+    fn dumbbell() -> TransitionCounts {
+        let mut c = TransitionCounts::new(7);
+        for _ in 0..20 {
+            for (a, b) in [
+                (0, 1),
+                (1, 0),
+                (1, 2),
+                (2, 1),
+                (0, 2),
+                (2, 0),
+                (4, 5),
+                (5, 4),
+                (5, 6),
+                (6, 5),
+                (4, 6),
+                (6, 4),
+            ] {
+                c.add(a, b);
+            }
+        }
+        for (a, b) in [(2, 3), (3, 2), (3, 3), (3, 4), (4, 3)] {
+            c.add(a, b);
+        }
+        c
+    }
+
+    #[test]
+    fn a_super_source_keeps_every_start_on_the_source_side() {
+        let counts = dumbbell();
+        let settings = QCutSettings {
+            q_min: 0.1,
+            ..QCutSettings::default()
+        };
+        let mask = vec![true; 7];
+        let one = cut_segment(&counts, &mask, &[0], 6, 1, &settings)
+            .unwrap()
+            .unwrap();
+        let two = cut_segment(&counts, &mask, &[0, 2], 6, 1, &settings)
+            .unwrap()
+            .unwrap();
+        for c in [&one, &two] {
+            assert!(c.source_side.contains(&0) && c.source_side.contains(&2));
+            assert!(c.sink_side.contains(&6));
+            assert!((c.value - c.flow).abs() < 1e-12);
+            // The bottleneck is around state 3: c(2→3) = 1/41, c(3→4) = 1/3.
+            assert!(c.value <= 1.0 / 41.0 + 1e-12, "{c:?}");
+        }
+        assert_eq!(two.targets, [3]);
+        // A sink that is a source, or outside the segment, gives no cut.
+        assert!(
+            cut_segment(&counts, &mask, &[0, 6], 6, 1, &settings)
+                .unwrap()
+                .is_none()
+        );
+        let mut left = vec![false; 7];
+        left[..3].fill(true);
+        assert!(
+            cut_segment(&counts, &left, &[0], 6, 1, &settings)
+                .unwrap()
+                .is_none()
+        );
+    }
+
+    #[test]
+    fn the_ratio_test_and_n_min() {
+        let s = QCutSettings::default();
+        assert_eq!(s.n_min(51), 3);
+        assert_eq!(s.n_min(381), 20);
+        assert_eq!(s.n_min(10), 2);
+        let counts = dumbbell();
+        let cut = cut_segment(&counts, &[true; 7], &[0], 6, 1, &s)
+            .unwrap()
+            .unwrap();
+        // |N_s| = 3, |N_t| = 4, c = 1/41: ratio 492 ≥ q_min |V| = 70, min side 3 ≥ n_min 2.
+        assert!(cut.accepted, "{cut:?}");
+        assert!((cut.ratio - 12.0 * 41.0).abs() < 1e-9);
+        let strict = QCutSettings { q_min: 100.0, ..s };
+        assert!(
+            !cut_segment(&counts, &[true; 7], &[0], 6, 1, &strict)
+                .unwrap()
+                .unwrap()
+                .accepted
+        );
+    }
+}
