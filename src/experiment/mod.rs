@@ -2,6 +2,7 @@
 //! model, EM, evaluation rollouts — into a new run folder holding the spec, the fitted models,
 //! metrics as JSON lines, a summary and plots.
 
+pub mod comparison;
 pub mod evaluate;
 pub mod folder;
 pub mod imitation;
@@ -140,6 +141,10 @@ fn check_variants(
     variants: &[(String, ExperimentSpec)],
 ) -> Result<()> {
     for (name, v) in variants {
+        if v.kind == ExperimentKind::Comparison {
+            comparison::check(registry, v)?;
+            continue;
+        }
         let env = imitation::build_environment(registry, &v.environment)?;
         let model_spec: optinf_framework::ModelSpec = serde_json::from_value(v.model.clone())
             .map_err(|e| Error::Json {
@@ -198,6 +203,7 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
         ExperimentKind::Reinforcement => {
             run_reinforcement(&registry, &variants, &jobs, &folder, &bar)?
         }
+        ExperimentKind::Comparison => run_comparison(&registry, &variants, &seeds, &bar)?,
     };
     bar.finish_and_clear();
     let metrics = folder.path("metrics.jsonl");
@@ -344,6 +350,66 @@ fn run_reinforcement(
     ))
 }
 
+fn run_comparison(
+    registry: &optinf_framework::Registry,
+    variants: &[(String, ExperimentSpec)],
+    seeds: &[u64],
+    bar: &ProgressBar,
+) -> Result<Outputs> {
+    let mut jobs = Vec::new();
+    for (v, (_, spec)) in variants.iter().enumerate() {
+        for m in 0..spec.methods.as_ref().map_or(0, Vec::len) {
+            for s in seeds {
+                jobs.push((v, m, *s));
+            }
+        }
+    }
+    bar.set_length(jobs.len() as u64);
+    let results: Vec<comparison::ComparisonJob> = jobs
+        .par_iter()
+        .map(|(v, m, seed)| {
+            let (name, spec) = &variants[*v];
+            let methods = spec.methods.as_ref().map(Vec::as_slice).unwrap_or_default();
+            let r = comparison::run_job(registry, spec, name, &methods[*m], *seed);
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    let lines: Vec<Value> = results.iter().flat_map(comparison::metric_lines).collect();
+    let mut summaries = Vec::new();
+    let mut optimal = Vec::new();
+    for (name, spec) in variants {
+        let opt = reinforcement::optimal_steps(&spec.environment);
+        optimal.push((name.clone(), opt));
+        let episodes = spec.episodes.unwrap_or(0);
+        let checkpoints = spec.checkpoints.clone().unwrap_or_else(|| {
+            [10, 50, 100, 200, 500, 1000, 2000]
+                .into_iter()
+                .filter(|c| *c <= episodes)
+                .collect()
+        });
+        for m in spec.methods.iter().flatten() {
+            let js: Vec<&comparison::ComparisonJob> = results
+                .iter()
+                .filter(|j| &j.variant == name && j.method == m.name())
+                .collect();
+            summaries.push(comparison::summarize(
+                name,
+                m.name(),
+                &js,
+                &checkpoints,
+                opt,
+            ));
+        }
+    }
+    let md = comparison::markdown(&summaries, &optimal);
+    Ok((
+        lines,
+        json!({"kind": "comparison", "methods": summaries, "optimal_steps": optimal}),
+        md,
+    ))
+}
+
 /// Draws (or redraws) the plots of a run folder.
 pub fn plot(run: &Path) -> Result<Vec<PathBuf>> {
     let folder = RunFolder::open(run)?;
@@ -353,7 +419,15 @@ pub fn plot(run: &Path) -> Result<Vec<PathBuf>> {
         .as_str()
         .unwrap_or_default()
         .to_string();
-    let mut files = pendulum_plots::loglik(&folder)?;
+    let mut files = if value["kind"] == "comparison" {
+        rl_plots::comparison_curves(&folder)?
+    } else if value["kind"] == "reinforcement" {
+        let mut f = rl_plots::learning_curves(&folder)?;
+        f.extend(rl_plots::grid_options(&folder, &value["environment"])?);
+        f
+    } else {
+        pendulum_plots::loglik(&folder)?
+    };
     if kind == "pendulum" {
         files.extend(pendulum_plots::pendulum(&folder)?);
     }

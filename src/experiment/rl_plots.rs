@@ -225,3 +225,94 @@ pub fn grid_options(folder: &RunFolder, env_spec: &Value) -> Result<Vec<PathBuf>
         Overwrite::Replace,
     )
 }
+
+/// `plots/compare-<map>`: steps to goal over episodes (the mean of a 10-episode window, log10
+/// scale), mean ± std over seeds, one line per method (Fig. 5 a, c, e).
+pub fn comparison_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
+    let path = folder.path("metrics.jsonl");
+    let text = read_text(&path)?;
+    // variant → method → seeds' step lists
+    let mut data: BTreeMap<String, Vec<(String, Vec<Vec<usize>>)>> = BTreeMap::new();
+    for (i, line) in text.lines().enumerate() {
+        let v: Value = serde_json::from_str(line)
+            .map_err(|e| Error::json(format!("{}: line {}", path.display(), i + 1), &e))?;
+        if v["event"] != "episodes" {
+            continue;
+        }
+        let (Some(variant), Some(method), Some(steps)) = (
+            v["variant"].as_str(),
+            v["method"].as_str(),
+            v["steps_to_goal"].as_array(),
+        ) else {
+            continue;
+        };
+        let steps: Vec<usize> = steps
+            .iter()
+            .filter_map(Value::as_u64)
+            .map(|s| s as usize)
+            .collect();
+        let methods = data.entry(variant.to_string()).or_default();
+        match methods.iter_mut().find(|(m, _)| m == method) {
+            Some((_, runs)) => runs.push(steps),
+            None => methods.push((method.to_string(), vec![steps])),
+        }
+    }
+    let mut files = Vec::new();
+    for (variant, methods) in data {
+        let mut series = Vec::new();
+        let mut all = Vec::new();
+        for (i, (method, runs)) in methods.iter().enumerate() {
+            let n = runs.iter().map(Vec::len).min().unwrap_or(0);
+            let c = palette(i);
+            let mut mean = Vec::new();
+            let mut lo = Vec::new();
+            let mut hi = Vec::new();
+            for e in super::comparison::WINDOW..=n {
+                let vals: Vec<f64> = runs
+                    .iter()
+                    .map(|r| super::comparison::window_mean(r, e))
+                    .collect();
+                let s = Spread::of(&vals);
+                let x = e as f64;
+                mean.push((x, s.mean.max(1.0).log10()));
+                lo.push((x, (s.mean - s.std).max(0.5 * s.mean).max(1.0).log10()));
+                hi.push((x, (s.mean + s.std).max(1.0).log10()));
+            }
+            all.extend(lo.iter().chain(&hi).copied());
+            for band in [lo, hi] {
+                series.push(Series {
+                    label: String::new(),
+                    points: band,
+                    color: light(c, 0.65),
+                    markers: false,
+                });
+            }
+            series.push(Series {
+                label: method.clone(),
+                points: mean,
+                color: c,
+                markers: false,
+            });
+        }
+        let panel = Panel {
+            frame: Frame {
+                title: format!(
+                    "{variant}: steps to goal (mean of 10 episodes; mean ± std over seeds)"
+                ),
+                x_label: "episode".into(),
+                y_label: "log10 steps to goal".into(),
+                x: padded_range(all.iter().map(|p| p.0)),
+                y: padded_range(all.iter().map(|p| p.1)),
+            },
+            cells: Vec::new(),
+            series,
+        };
+        files.extend(draw(
+            &folder.path(&format!("plots/compare-{variant}")),
+            &[panel],
+            (800, 500),
+            Overwrite::Replace,
+        )?);
+    }
+    Ok(files)
+}

@@ -32,6 +32,9 @@ pub enum ExperimentKind {
     Imitation,
     /// The RL loop of Table 1 (Sect. 3, 5.2).
     Reinforcement,
+    /// Steps to goal over episodes of several methods on a grid world (Fig. 5): the proposed
+    /// method and the option-discovery baselines.
+    Comparison,
 }
 
 /// An experiment.
@@ -57,7 +60,17 @@ pub struct ExperimentSpec {
     /// The RL loop's settings (reinforcement).
     #[serde(default)]
     pub rl: Option<optinf_rl::rl_loop::RlSettings>,
-    /// The model spec.
+    /// The methods compared (comparison).
+    #[serde(default)]
+    pub methods: Option<Vec<Method>>,
+    /// Episodes per method and seed (comparison).
+    #[serde(default)]
+    pub episodes: Option<usize>,
+    /// Episode counts at which the comparison table reports steps to goal (comparison).
+    #[serde(default)]
+    pub checkpoints: Option<Vec<usize>>,
+    /// The model spec (imitation and reinforcement; a comparison gives one per method).
+    #[serde(default)]
     pub model: Value,
     /// The seeds: a count (seeds 0..n) or a list.
     #[serde(default = "default_seeds")]
@@ -173,6 +186,39 @@ impl Sweeps {
         match self {
             Sweeps::One(s) => vec![s],
             Sweeps::Many(v) => v.iter().collect(),
+        }
+    }
+}
+
+/// One method of a comparison.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Method {
+    /// The proposed method: the RL loop of Table 1 with an option model and a weighter.
+    Proposed {
+        /// Name in tables and plots.
+        name: String,
+        /// The model spec.
+        model: Value,
+        /// The weighter, `{"type": kind, ...}`.
+        weighter: Value,
+        /// The RL loop (its `iterations` × `episodes` should cover the comparison's episodes).
+        rl: optinf_rl::rl_loop::RlSettings,
+    },
+    /// A baseline of `optinf_rl::baselines` (`q_learning`, `q_cut`, `l_cut`).
+    Baseline {
+        /// Name in tables and plots.
+        name: String,
+        /// The baseline spec, `{"type": "q_cut", ...}`.
+        baseline: Value,
+    },
+}
+
+impl Method {
+    /// The method's name.
+    pub fn name(&self) -> &str {
+        match self {
+            Method::Proposed { name, .. } | Method::Baseline { name, .. } => name,
         }
     }
 }
@@ -299,6 +345,31 @@ impl ExperimentSpec {
                 }
                 Some(_) => {}
             },
+            ExperimentKind::Comparison => {
+                let methods = self.methods.as_ref().map_or(0, Vec::len);
+                if methods == 0 {
+                    return Err(SpecError::invalid(
+                        "methods",
+                        "a comparison needs at least one method",
+                    )
+                    .into());
+                }
+                if self.episodes.unwrap_or(0) == 0 {
+                    return Err(SpecError::invalid(
+                        "episodes",
+                        "a comparison needs \"episodes\": N ≥ 1",
+                    )
+                    .into());
+                }
+                for m in self.methods.iter().flatten() {
+                    match m {
+                        Method::Proposed { rl, .. } => rl.validate()?,
+                        Method::Baseline { baseline, .. } => {
+                            optinf_rl::baselines::BaselineSpec::from_json(baseline)?;
+                        }
+                    }
+                }
+            }
             ExperimentKind::Reinforcement => {
                 if self.weighter.is_none() {
                     return Err(SpecError::invalid(
