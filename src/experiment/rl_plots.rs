@@ -226,13 +226,15 @@ pub fn grid_options(folder: &RunFolder, env_spec: &Value) -> Result<Vec<PathBuf>
     )
 }
 
+/// Per method (in order of appearance): every seed's steps to goal.
+type MethodRuns = Vec<(String, Vec<Vec<usize>>)>;
+
 /// `plots/compare-<map>`: steps to goal over episodes (the mean of a 10-episode window, log10
 /// scale), mean ± std over seeds, one line per method (Fig. 5 a, c, e).
 pub fn comparison_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     let path = folder.path("metrics.jsonl");
     let text = read_text(&path)?;
-    // variant → method → seeds' step lists
-    let mut data: BTreeMap<String, Vec<(String, Vec<Vec<usize>>)>> = BTreeMap::new();
+    let mut data: BTreeMap<String, MethodRuns> = BTreeMap::new();
     for (i, line) in text.lines().enumerate() {
         let v: Value = serde_json::from_str(line)
             .map_err(|e| Error::json(format!("{}: line {}", path.display(), i + 1), &e))?;
