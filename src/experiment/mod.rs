@@ -369,7 +369,7 @@ fn run_comparison(
         .par_iter()
         .map(|(v, m, seed)| {
             let (name, spec) = &variants[*v];
-            let methods = spec.methods.as_ref().map(Vec::as_slice).unwrap_or_default();
+            let methods = spec.methods.as_deref().unwrap_or_default();
             let r = comparison::run_job(registry, spec, name, &methods[*m], *seed);
             bar.inc(1);
             r
