@@ -19,5 +19,38 @@ pub fn registry() -> optinf_framework::Result<Registry> {
     Ok(registry)
 }
 
+/// The built-in registry plus the kinds of the plugins at `paths`.
+pub fn registry_with_plugins<P: AsRef<std::path::Path>>(
+    paths: &[P],
+) -> optinf_framework::Result<Registry> {
+    let mut registry = registry()?;
+    for p in paths {
+        optinf_framework::plugin::load_plugin(p.as_ref(), &mut registry)?;
+    }
+    Ok(registry)
+}
+
+/// Plugin paths of a spec file resolved against the spec's folder (absolute paths are kept).
+pub fn resolve_plugins(
+    spec_file: &std::path::Path,
+    plugins: &[std::path::PathBuf],
+) -> Vec<std::path::PathBuf> {
+    let base = spec_file
+        .parent()
+        .unwrap_or_else(|| std::path::Path::new("."));
+    plugins
+        .iter()
+        .map(|p| {
+            if p.is_absolute() {
+                p.clone()
+            } else {
+                base.join(p)
+            }
+        })
+        .collect()
+}
+
+pub mod plugin_check;
+
 pub mod experiment;
 pub mod plots;

@@ -267,7 +267,7 @@ pub trait SubPolicy: Parametric + Send + Sync + Debug {
 }
 
 /// What a component factory is told about its place in the model.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ComponentContext {
     /// Where the component sits in the spec, e.g. `sub_policy[1]` (for error messages).
     pub place: String,
@@ -284,7 +284,7 @@ pub struct ComponentContext {
 }
 
 /// What a feature-map factory is told.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeatureContext {
     /// The node's place, e.g. `features.quad`.
     pub place: String,

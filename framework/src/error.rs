@@ -60,6 +60,9 @@ pub enum Error {
         /// What was wrong and what was expected.
         message: String,
     },
+    /// A plugin could not be loaded, or a call into it failed.
+    #[error(transparent)]
+    Plugin(Box<crate::plugin::PluginError>),
     /// A component could not complete a computation (a singular system, a failed line search, ...).
     #[error("{place}: {message}")]
     Numerical {

@@ -36,6 +36,7 @@ pub mod error;
 pub mod graph;
 pub mod io;
 pub mod model;
+pub mod plugin;
 pub mod policy;
 pub mod registry;
 pub mod rng;
@@ -54,6 +55,14 @@ pub use registry::{Origin, Registry};
 pub use space::Space;
 pub use spec::ModelSpec;
 pub use weighter::{RlWeights, Weighter};
+
+// The crates of the public API, re-exported so that a plugin can depend on `optinf-framework`
+// alone (`optinf_framework::nalgebra::DMatrix`, `#[serde(crate = "optinf_framework::serde")]`).
+pub use nalgebra;
+pub use rand;
+pub use rand_distr;
+pub use serde;
+pub use serde_json;
 
 /// The framework's version, checked by the plugin loader.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -81,14 +81,14 @@ impl<'a> Params<'a> {
 }
 
 /// What an environment factory is told.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EnvironmentContext {
     /// The place in the spec.
     pub place: String,
 }
 
 /// What a weighter factory is told.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WeighterContext {
     /// The place in the spec.
     pub place: String,

@@ -1,6 +1,6 @@
 //! `optinf fit`: imitation learning by EM.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use optinf_framework::em::{IterationReport, fit};
 use optinf_framework::{Dataset, Error, OptionModel};
@@ -22,10 +22,13 @@ pub fn run(
     seed: Option<u64>,
     force: bool,
     quiet: bool,
+    plugins: &[PathBuf],
 ) -> Result<(), Error> {
     check_output(out, force)?;
-    let registry = optinf::registry()?;
     let spec = OptionModel::read_spec(spec_path)?;
+    let mut all = plugins.to_vec();
+    all.extend(optinf::resolve_plugins(spec_path, &spec.plugins));
+    let registry = optinf::registry_with_plugins(&all)?;
     let data = Dataset::read(data_path)?;
     let mut model = OptionModel::for_data(&spec, &registry, &data)?;
     let seed = seed.unwrap_or(spec.seed);

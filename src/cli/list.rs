@@ -2,8 +2,8 @@
 
 use optinf_framework::Error;
 
-pub fn run() -> Result<(), Error> {
-    let registry = optinf::registry()?;
+pub fn run(plugins: &[std::path::PathBuf]) -> Result<(), Error> {
+    let registry = optinf::registry_with_plugins(plugins)?;
     let mut family = "";
     for k in registry.kinds() {
         if k.family != family {

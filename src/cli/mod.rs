@@ -18,6 +18,9 @@ pub struct Cli {
     /// Worker threads for the E-step (default: all cores). Results do not depend on it.
     #[arg(long, global = true)]
     threads: Option<usize>,
+    /// Load a plugin library (repeatable); its kinds are named `plugin-name/kind`.
+    #[arg(long = "plugin", global = true, value_name = "PATH")]
+    plugins: Vec<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -79,34 +82,27 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Work with plugins.
+    Plugin {
+        #[command(subcommand)]
+        command: PluginCommand,
+    },
     /// Redraw the plots of a run folder.
     Plot {
         /// The run folder.
         run: PathBuf,
     },
     /// Record demonstrations of an environment's demonstration policy.
-    Demos {
-        /// The environment kind (pendulum, two_rooms, corridors, obstacles, grid).
-        #[arg(long)]
-        env: String,
-        /// The environment's settings as JSON, e.g. '{"map": "my-map.txt"}'.
-        #[arg(long)]
-        env_params: Option<String>,
-        /// The demonstrator's settings as JSON, e.g. '{"noise_std": 20}'.
-        #[arg(long)]
-        settings: Option<String>,
-        /// Number of episodes.
-        #[arg(long, default_value_t = 5)]
-        episodes: usize,
-        /// Seed (episode i uses its own stream of it).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Where to write the demonstrations file.
-        #[arg(long)]
-        out: PathBuf,
-        /// Replace --out if it exists.
-        #[arg(long)]
-        force: bool,
+    Demos(demos::DemosArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum PluginCommand {
+    /// Run the conformance kit on every kind a plugin offers, through the plugin boundary; exits
+    /// non-zero on any failure.
+    Check {
+        /// The plugin library (.so / .dylib / .dll).
+        path: PathBuf,
     },
 }
 
@@ -126,39 +122,33 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             seed,
             force,
             quiet,
-        } => fit::run(&spec, &data, &out, seed, force, quiet),
+        } => fit::run(&spec, &data, &out, seed, force, quiet, &cli.plugins),
         Command::Score {
             model,
             data,
             posteriors,
             segment,
             force,
-        } => score::run(&model, &data, posteriors.as_deref(), segment, force),
-        Command::List => list::run(),
+        } => score::run(
+            &model,
+            &data,
+            posteriors.as_deref(),
+            segment,
+            force,
+            &cli.plugins,
+        ),
+        Command::List => list::run(&cli.plugins),
+        Command::Plugin {
+            command: PluginCommand::Check { path },
+        } => run::check_plugin(&path),
         Command::Run {
             spec,
             quick,
             out,
             force,
-        } => run::run(&spec, quick, out, force),
+        } => run::run(&spec, quick, out, force, &cli.plugins),
         Command::Plot { run } => run::redraw(&run),
-        Command::Demos {
-            env,
-            env_params,
-            settings,
-            episodes,
-            seed,
-            out,
-            force,
-        } => demos::run(
-            &env,
-            env_params.as_deref(),
-            settings.as_deref(),
-            episodes,
-            seed,
-            &out,
-            force,
-        ),
+        Command::Demos(args) => demos::run(&args, &cli.plugins),
     }
 }
 

@@ -1,6 +1,6 @@
 //! `optinf score`: log-likelihood, posteriors and the most likely option path of data under a model.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use optinf_framework::em::{PreparedData, e_step, most_likely_paths};
 use optinf_framework::io::write_atomic;
@@ -30,12 +30,16 @@ pub fn run(
     posteriors: Option<&Path>,
     segment: bool,
     force: bool,
+    plugins: &[PathBuf],
 ) -> Result<(), Error> {
     if let Some(p) = posteriors {
         check_output(p, force)?;
     }
-    let registry = optinf::registry()?;
-    let model = OptionModel::load(model_path, &registry)?;
+    let spec = OptionModel::read_spec(model_path)?;
+    let mut all = plugins.to_vec();
+    all.extend(optinf::resolve_plugins(model_path, &spec.plugins));
+    let registry = optinf::registry_with_plugins(&all)?;
+    let model = OptionModel::build(&spec, &registry, None, None)?;
     let data = Dataset::read(data_path)?;
     let prepared = PreparedData::new(&model, &data)?;
     let e = e_step(&model, &prepared)?;

@@ -39,6 +39,8 @@ pub struct RunOptions {
     pub force: bool,
     /// Show a progress bar.
     pub progress: bool,
+    /// Plugin libraries to load besides the spec's own `plugins`.
+    pub plugins: Vec<PathBuf>,
 }
 
 /// What a run produced.
@@ -181,8 +183,17 @@ fn progress(options: &RunOptions, jobs: usize, name: &str) -> ProgressBar {
 /// Runs an experiment spec file.
 pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
     let start = Instant::now();
-    let (spec, value) = read_spec(path, options.quick)?;
-    let registry = crate::registry()?;
+    let (spec, mut value) = read_spec(path, options.quick)?;
+    // Plugins: the command line's, then the spec's (relative to the spec's folder), recorded as
+    // absolute paths in the run folder's spec so that `optinf plot` finds them again.
+    let mut plugins: Vec<PathBuf> = options.plugins.clone();
+    plugins.extend(crate::resolve_plugins(path, &spec.plugins));
+    let plugins: Vec<PathBuf> = plugins
+        .iter()
+        .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))
+        .collect();
+    let registry = crate::registry_with_plugins(&plugins)?;
+    value["plugins"] = json!(plugins);
     let variants = variants(&spec, &value)?;
     // Check every variant's model and environment before any work starts.
     check_variants(&registry, &variants)?;
@@ -419,17 +430,24 @@ pub fn plot(run: &Path) -> Result<Vec<PathBuf>> {
         .as_str()
         .unwrap_or_default()
         .to_string();
+    let plugins: Vec<PathBuf> =
+        serde_json::from_value(value["plugins"].clone()).unwrap_or_default();
+    let registry = crate::registry_with_plugins(&plugins)?;
     let mut files = if value["kind"] == "comparison" {
         rl_plots::comparison_curves(&folder)?
     } else if value["kind"] == "reinforcement" {
         let mut f = rl_plots::learning_curves(&folder)?;
-        f.extend(rl_plots::grid_options(&folder, &value["environment"])?);
+        f.extend(rl_plots::grid_options(
+            &folder,
+            &value["environment"],
+            &registry,
+        )?);
         f
     } else {
         pendulum_plots::loglik(&folder)?
     };
     if kind == "pendulum" {
-        files.extend(pendulum_plots::pendulum(&folder)?);
+        files.extend(pendulum_plots::pendulum(&folder, &registry)?);
     }
     Ok(files)
 }

@@ -110,7 +110,7 @@ fn ramp(p: f64) -> RGBColor {
 }
 
 /// The pendulum plots of the first variant and first seed of a run.
-pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
+pub fn pendulum(folder: &RunFolder, registry: &optinf_framework::Registry) -> Result<Vec<PathBuf>> {
     let summary: Value = serde_json::from_str(&read_text(&folder.path("summary.json"))?)
         .map_err(|e| Error::json("summary.json", &e))?;
     let variant = summary["variants"][0]["variant"]
@@ -122,10 +122,9 @@ pub fn pendulum(folder: &RunFolder) -> Result<Vec<PathBuf>> {
         .and_then(|j| j.iter().find(|j| j["variant"] == variant.as_str()))
         .and_then(|j| j["seed"].as_u64())
         .unwrap_or(0);
-    let registry = crate::registry()?;
     let model = OptionModel::load(
         folder.path(&format!("models/{variant}/seed-{seed}.json")),
-        &registry,
+        registry,
     )?;
     let demos_path = folder.path(&format!("data/seed-{seed}.json"));
     let demos = if demos_path.exists() {

@@ -115,7 +115,11 @@ pub fn learning_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
 /// `plots/options-map`: for grid worlds, each free cell coloured by the most likely option to be
 /// activated there (argmax of the activation), obstacles black, with one evaluation episode's
 /// visited cells coloured by the active option.
-pub fn grid_options(folder: &RunFolder, env_spec: &Value) -> Result<Vec<PathBuf>> {
+pub fn grid_options(
+    folder: &RunFolder,
+    env_spec: &Value,
+    registry: &optinf_framework::Registry,
+) -> Result<Vec<PathBuf>> {
     let Some(kind) = env_spec.get("type").and_then(Value::as_str) else {
         return Ok(Vec::new());
     };
@@ -137,10 +141,9 @@ pub fn grid_options(folder: &RunFolder, env_spec: &Value) -> Result<Vec<PathBuf>
         .and_then(|j| j.iter().find(|j| j["variant"] == variant.as_str()))
         .and_then(|j| j["seed"].as_u64())
         .unwrap_or(0);
-    let registry = crate::registry()?;
     let model = OptionModel::load(
         folder.path(&format!("models/{variant}/seed-{seed}.json")),
-        &registry,
+        registry,
     )?;
     let map = world.map();
     let (rows, cols) = (map.rows(), map.cols());

@@ -15,7 +15,7 @@
 //! ```no_run
 //! # use optinf_framework::{conformance::check_weighter, Dataset, OptionModel, Weighter, Result};
 //! # fn make() -> Result<Box<dyn Weighter>> { unimplemented!() }
-//! # let (batch, model): (Dataset, OptionModel) = unimplemented!();
+//! # let (batch, model): (Dataset, optinf_framework::OptionModel) = unimplemented!();
 //! let report = check_weighter(&make, &batch, &model, 7);
 //! assert!(report.passed(), "{report}");
 //! ```
@@ -27,9 +27,9 @@ use serde_json::Value;
 
 use crate::data::{Dataset, Trajectory};
 use crate::error::Result;
-use crate::model::OptionModel;
 use crate::registry::{Registry, WeighterContext};
 use crate::rng::seeded;
+use crate::weighter::ModelView;
 use crate::weighter::{RlWeights, Weighter};
 
 /// The RNG stream the kit hands to `weights` (with the caller's seed).
@@ -111,7 +111,7 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
 fn call(
     w: &mut dyn Weighter,
     batch: &Dataset,
-    model: &OptionModel,
+    model: &dyn ModelView,
     seed: u64,
 ) -> std::result::Result<Result<RlWeights>, String> {
     let mut rng = seeded(seed, WEIGHTER_STREAM);
@@ -195,7 +195,7 @@ pub fn without_rewards(batch: &Dataset) -> Result<Dataset> {
 pub fn check_weighter(
     make: &dyn Fn() -> Result<Box<dyn Weighter>>,
     batch: &Dataset,
-    model: &OptionModel,
+    model: &dyn ModelView,
     seed: u64,
 ) -> WeighterReport {
     let mut report = WeighterReport {
@@ -313,7 +313,7 @@ pub fn check_registered_weighter(
     params: &Value,
     ctx: &WeighterContext,
     batch: &Dataset,
-    model: &OptionModel,
+    model: &dyn ModelView,
     seed: u64,
 ) -> WeighterReport {
     let make = || registry.build_weighter(kind, params, ctx);

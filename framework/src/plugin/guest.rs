@@ -1,0 +1,577 @@
+//! The plugin side of the boundary: the `extern "C"` shims that [`export_plugin!`] points a
+//! plugin's entry table at. They turn handles back into the plugin's ordinary trait objects,
+//! decode the arguments, call the trait, encode the result, and catch every panic.
+//!
+//! [`export_plugin!`]: crate::export_plugin
+
+#![allow(unsafe_code)]
+
+use std::ffi::c_void;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+
+use nalgebra::DMatrix;
+use serde_json::{Value, json};
+
+use crate::component::{
+    Activation, ComponentContext, FeatureContext, FeatureMap, Parametric, SampleWeights, SubPolicy,
+    Termination,
+};
+use crate::data::{Action, Actions, Dataset};
+use crate::env::Environment;
+use crate::error::{Error, Result};
+use crate::registry::{EnvironmentContext, Params, WeighterContext};
+use crate::rng::seeded;
+use crate::space::Space;
+use crate::weighter::{ModelView, Weighter};
+
+use super::abi::{self, Args, HostModel, Mat, Output, PluginApi, Str, method};
+use super::buffers::{
+    floats_arg, mat_arg, put_floats, put_text, read_floats, read_text, release, str_arg,
+};
+use super::declare::{Factory, PluginDeclaration};
+
+/// The plugin's state behind its entry table.
+struct GuestCtx {
+    declaration: PluginDeclaration,
+    description: String,
+}
+
+/// An object created by the plugin, behind an opaque handle.
+enum Object {
+    FeatureMap(Box<dyn FeatureMap>),
+    Activation(Box<dyn Activation>),
+    Termination(Box<dyn Termination>),
+    SubPolicy(Box<dyn SubPolicy>),
+    Environment(Box<dyn Environment>),
+    Weighter(Box<dyn Weighter>),
+}
+
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        s.to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "a panic without a message".into()
+    }
+}
+
+/// Runs `f`, turning an error into [`abi::STATUS_ERROR`] and a panic into [`abi::STATUS_PANIC`],
+/// with the message in `out`.
+fn guard(out: *mut Output, f: impl FnOnce() -> std::result::Result<(), String>) -> u32 {
+    match catch_unwind(AssertUnwindSafe(f)) {
+        Ok(Ok(())) => abi::STATUS_OK,
+        Ok(Err(msg)) => {
+            if !out.is_null() {
+                // SAFETY: `out` is a valid `Output` provided by the host.
+                put_text(unsafe { &mut *out }, msg);
+            }
+            abi::STATUS_ERROR
+        }
+        Err(payload) => {
+            if !out.is_null() {
+                // SAFETY: as above.
+                put_text(unsafe { &mut *out }, panic_message(payload.as_ref()));
+            }
+            abi::STATUS_PANIC
+        }
+    }
+}
+
+fn text<T: serde::Serialize>(out: &mut Output, value: &T) {
+    put_text(out, serde_json::to_string(value).unwrap_or_default());
+}
+
+fn vector(out: &mut Output, v: Vec<f64>) {
+    let n = v.len();
+    put_floats(out, v, n, 1);
+}
+
+fn matrix(out: &mut Output, m: DMatrix<f64>) {
+    let (r, c) = (m.nrows(), m.ncols());
+    put_floats(out, m.as_slice().to_vec(), r, c);
+}
+
+fn err(e: Error) -> String {
+    e.to_string()
+}
+
+/// Actions from an argument matrix: discrete (`flag` 0, one column of indices) or continuous.
+fn actions_arg(m: DMatrix<f64>, flag: u32) -> std::result::Result<Actions, String> {
+    if flag == 0 {
+        m.iter()
+            .map(|v| {
+                if *v >= 0.0 && v.fract() == 0.0 && v.is_finite() {
+                    Ok(*v as usize)
+                } else {
+                    Err(format!("discrete action {v} is not a whole number ≥ 0"))
+                }
+            })
+            .collect::<std::result::Result<Vec<_>, _>>()
+            .map(Actions::Discrete)
+    } else {
+        Ok(Actions::Continuous(m))
+    }
+}
+
+fn put_action(out: &mut Output, a: Action) {
+    match a {
+        Action::Discrete(i) => {
+            vector(out, vec![i as f64]);
+            out.flag = 0;
+        }
+        Action::Continuous(v) => {
+            vector(out, v);
+            out.flag = 1;
+        }
+    }
+}
+
+fn action_arg(values: &[f64], flag: u32) -> std::result::Result<Action, String> {
+    if flag == 0 {
+        match values {
+            [v] if *v >= 0.0 && v.fract() == 0.0 => Ok(Action::Discrete(*v as usize)),
+            _ => Err(format!(
+                "a discrete action must be one whole number ≥ 0, got {values:?}"
+            )),
+        }
+    } else {
+        Ok(Action::Continuous(values.to_vec()))
+    }
+}
+
+fn parametric(obj: &Object) -> Option<&dyn Parametric> {
+    match obj {
+        Object::Activation(a) => Some(a.as_ref() as &dyn Parametric),
+        Object::Termination(t) => Some(t.as_ref() as &dyn Parametric),
+        Object::SubPolicy(s) => Some(s.as_ref() as &dyn Parametric),
+        _ => None,
+    }
+}
+
+fn parametric_mut(obj: &mut Object) -> Option<&mut dyn Parametric> {
+    match obj {
+        Object::Activation(a) => Some(a.as_mut() as &mut dyn Parametric),
+        Object::Termination(t) => Some(t.as_mut() as &mut dyn Parametric),
+        Object::SubPolicy(s) => Some(s.as_mut() as &mut dyn Parametric),
+        _ => None,
+    }
+}
+
+fn is_mutating(m: u32) -> bool {
+    matches!(
+        m,
+        method::SET_PARAMETERS
+            | method::PERTURB
+            | method::FIT_ACTIVATION
+            | method::FIT_TERMINATION
+            | method::FIT_SUB_POLICY
+            | method::RESET
+            | method::STEP
+            | method::WEIGHTS
+    )
+}
+
+fn unsupported(m: u32) -> String {
+    format!("method {m} does not apply to this object (a host and plugin of mismatched versions?)")
+}
+
+/// Methods that only read the object.
+///
+/// # Safety
+/// The borrowed buffers in `args` must be valid.
+unsafe fn dispatch_ref(
+    obj: &Object,
+    m: u32,
+    args: &Args,
+    out: &mut Output,
+) -> std::result::Result<(), String> {
+    // SAFETY: guaranteed by the caller for every borrowed argument below.
+    let (mat, row) = unsafe { (mat_arg(args.mat), floats_arg(args.floats)) };
+    match (obj, m) {
+        (Object::FeatureMap(f), method::TO_SPEC) => text(out, &f.to_spec()),
+        (Object::Environment(e), method::TO_SPEC) => text(out, &e.to_spec()),
+        (Object::Weighter(w), method::TO_SPEC) => text(out, &w.to_spec()),
+        (o, method::TO_SPEC) => text(
+            out,
+            &parametric(o).map(|p| p.to_spec()).unwrap_or(Value::Null),
+        ),
+        (o, method::PARAMETERS) => vector(
+            out,
+            parametric(o).ok_or_else(|| unsupported(m))?.parameters(),
+        ),
+        (Object::FeatureMap(f), method::INPUT_DIM) => out.scalar = f.input_dim() as f64,
+        (Object::Activation(a), method::INPUT_DIM) => out.scalar = a.input_dim() as f64,
+        (Object::Termination(t), method::INPUT_DIM) => out.scalar = t.input_dim() as f64,
+        (Object::SubPolicy(s), method::INPUT_DIM) => out.scalar = s.input_dim() as f64,
+        (Object::FeatureMap(f), method::OUTPUT_SPACE) => text(out, &f.output_space()),
+        (Object::FeatureMap(f), method::TRANSFORM) => matrix(out, f.transform(&mat).map_err(err)?),
+        (Object::Activation(a), method::OPTIONS) => out.scalar = a.options() as f64,
+        (Object::Activation(a), method::LOG_PROBS) => matrix(out, a.log_probs(&mat).map_err(err)?),
+        (Object::Termination(t), method::PROB_TERMINATE) => vector(
+            out,
+            t.prob_terminate(&mat).map_err(err)?.as_slice().to_vec(),
+        ),
+        (Object::SubPolicy(s), method::LOG_PROB) => {
+            // SAFETY: as above.
+            let actions = actions_arg(unsafe { mat_arg(args.mat2) }, args.flag)?;
+            vector(
+                out,
+                s.log_prob(&mat, &actions).map_err(err)?.as_slice().to_vec(),
+            )
+        }
+        (Object::SubPolicy(s), method::SAMPLE) => {
+            let mut rng = seeded(args.seed, 0);
+            put_action(out, s.sample(row, &mut rng).map_err(err)?)
+        }
+        (Object::SubPolicy(s), method::MEAN_ACTION) => {
+            put_action(out, s.mean_action(row).map_err(err)?)
+        }
+        (Object::Environment(e), method::OBSERVATION_SPACE) => text(out, &e.observation_space()),
+        (Object::Environment(e), method::ACTION_SPACE) => text(out, &e.action_space()),
+        (Object::Environment(e), method::MAX_STEPS) => out.scalar = e.max_steps() as f64,
+        _ => return Err(unsupported(m)),
+    }
+    Ok(())
+}
+
+/// Methods that change the object (the host holds it exclusively for these).
+///
+/// # Safety
+/// The borrowed buffers in `args` must be valid; `args.host`, when used, must point to a valid
+/// [`HostModel`].
+unsafe fn dispatch_mut(
+    obj: &mut Object,
+    m: u32,
+    args: &Args,
+    out: &mut Output,
+) -> std::result::Result<(), String> {
+    // SAFETY: guaranteed by the caller for every borrowed argument below.
+    let (mat, floats, floats2) = unsafe {
+        (
+            mat_arg(args.mat),
+            floats_arg(args.floats),
+            floats_arg(args.floats2),
+        )
+    };
+    let mut rng = seeded(args.seed, 0);
+    match (obj, m) {
+        (o, method::SET_PARAMETERS) => parametric_mut(o)
+            .ok_or_else(|| unsupported(m))?
+            .set_parameters(floats)
+            .map_err(err)?,
+        (Object::Activation(a), method::PERTURB) => {
+            a.perturb(&mut rng, args.scalar).map_err(err)?
+        }
+        (Object::Termination(t), method::PERTURB) => {
+            t.perturb(&mut rng, args.scalar).map_err(err)?
+        }
+        (Object::SubPolicy(s), method::PERTURB) => s.perturb(&mut rng, args.scalar).map_err(err)?,
+        (Object::Activation(a), method::FIT_ACTIVATION) => {
+            // SAFETY: as above.
+            let targets = unsafe { mat_arg(args.mat2) };
+            let r = a
+                .fit(
+                    &mat,
+                    &targets,
+                    SampleWeights::with_mass(floats, args.scalar),
+                )
+                .map_err(err)?;
+            text(out, &report_json(&r))
+        }
+        (Object::Termination(t), method::FIT_TERMINATION) => {
+            let r = t
+                .fit(&mat, floats2, SampleWeights::with_mass(floats, args.scalar))
+                .map_err(err)?;
+            text(out, &report_json(&r))
+        }
+        (Object::SubPolicy(s), method::FIT_SUB_POLICY) => {
+            // SAFETY: as above.
+            let actions = actions_arg(unsafe { mat_arg(args.mat2) }, args.flag)?;
+            let r = s
+                .fit(
+                    &mat,
+                    &actions,
+                    SampleWeights::with_mass(floats, args.scalar),
+                )
+                .map_err(err)?;
+            text(out, &report_json(&r))
+        }
+        (Object::Environment(e), method::RESET) => vector(out, e.reset(&mut rng).map_err(err)?),
+        (Object::Environment(e), method::STEP) => {
+            let a = action_arg(floats, args.flag)?;
+            let s = e.step(&a, &mut rng).map_err(err)?;
+            out.scalar = s.reward;
+            out.flag = u32::from(s.terminated) | (u32::from(s.truncated) << 1);
+            vector(out, s.observation);
+        }
+        (Object::Weighter(w), method::WEIGHTS) => {
+            // SAFETY: as above.
+            let request: Value = serde_json::from_str(unsafe { str_arg(args.text)? })
+                .map_err(|e| format!("weights request: {e}"))?;
+            let batch =
+                Dataset::from_json_str(request["batch"].as_str().unwrap_or_default(), "batch")
+                    .map_err(err)?;
+            let proxy = ProxyModel::new(&request, args.host)?;
+            let weights = w.weights(&batch, &proxy, &mut rng).map_err(err)?;
+            text(out, &super::host::weights_to_json(&weights))
+        }
+        _ => return Err(unsupported(m)),
+    }
+    Ok(())
+}
+
+fn report_json(r: &crate::component::FitReport) -> Value {
+    json!({
+        "iterations": r.iterations,
+        "converged": r.converged,
+        "objective": r.objective,
+        "kept_parameters": r.kept_parameters,
+    })
+}
+
+/// The host's model as a weighter inside the plugin sees it.
+struct ProxyModel {
+    options: usize,
+    observation_space: Space,
+    action_space: Space,
+    host: *const HostModel,
+}
+
+impl ProxyModel {
+    fn new(request: &Value, host: *const HostModel) -> std::result::Result<Self, String> {
+        if host.is_null() {
+            return Err("the host passed no model callbacks".into());
+        }
+        let space = |key: &str| -> std::result::Result<Space, String> {
+            serde_json::from_value(request[key].clone())
+                .map_err(|e| format!("weights request: {key}: {e}"))
+        };
+        Ok(ProxyModel {
+            options: request["options"].as_u64().unwrap_or(0) as usize,
+            observation_space: space("observation_space")?,
+            action_space: space("action_space")?,
+            host,
+        })
+    }
+
+    fn call(
+        &self,
+        f: impl FnOnce(&HostModel, *mut Output) -> u32,
+        what: &str,
+    ) -> Result<(Vec<f64>, usize, usize)> {
+        // SAFETY: the host keeps its callbacks valid for the whole `weights` call.
+        let host = unsafe { &*self.host };
+        let mut out = Output::empty();
+        let status = f(host, &mut out);
+        // SAFETY: the host filled `out`; we copy it, then let the host free it.
+        let (values, msg) = unsafe { (read_floats(&out), read_text(&out)) };
+        let (rows, cols) = (out.rows, out.cols);
+        // SAFETY: `out` was filled by the host, so the host's `free` releases it.
+        unsafe { (host.free)(&mut out) };
+        if status != abi::STATUS_OK {
+            return Err(Error::input(format!("host model ({what})"), msg));
+        }
+        if values.len() != rows * cols {
+            return Err(Error::input(
+                format!("host model ({what})"),
+                "the host returned a malformed matrix",
+            ));
+        }
+        Ok((values, rows, cols))
+    }
+}
+
+impl ModelView for ProxyModel {
+    fn options(&self) -> usize {
+        self.options
+    }
+
+    fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+
+    fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    fn node_features(
+        &self,
+        node: &str,
+        states: &DMatrix<f64>,
+        place: &str,
+    ) -> Result<DMatrix<f64>> {
+        let (v, r, c) = self.call(
+            // SAFETY: the host's callback reads the borrowed node name and states only during
+            // the call.
+            |h, out| unsafe { (h.node_features)(h.ctx, Str::of(node), Mat::of(states), out) },
+            place,
+        )?;
+        Ok(DMatrix::from_vec(r, c, v))
+    }
+
+    fn option_posteriors(&self, batch: &Dataset) -> Result<Vec<DMatrix<f64>>> {
+        // SAFETY: as above.
+        let (v, rows, cols) = self.call(
+            |h, out| unsafe { (h.option_posteriors)(h.ctx, out) },
+            "option posteriors",
+        )?;
+        if rows != batch.total_steps() {
+            return Err(Error::input(
+                "host model (option posteriors)",
+                "posteriors are only available for the batch being weighted",
+            ));
+        }
+        let all = DMatrix::from_vec(rows, cols, v);
+        let mut start = 0;
+        Ok(batch
+            .trajectories()
+            .iter()
+            .map(|t| {
+                let m = all.rows(start, t.len()).into_owned();
+                start += t.len();
+                m
+            })
+            .collect())
+    }
+}
+
+unsafe extern "C" fn describe(ctx: *const c_void, out: *mut Output) -> u32 {
+    guard(out, || {
+        // SAFETY: `ctx` is the leaked `GuestCtx` of this plugin; `out` is valid.
+        let g = unsafe { &*(ctx as *const GuestCtx) };
+        put_text(unsafe { &mut *out }, g.description.clone());
+        Ok(())
+    })
+}
+
+fn parse_context<T: serde::de::DeserializeOwned>(text: &str) -> std::result::Result<T, String> {
+    serde_json::from_str(text).map_err(|e| format!("context: {e}"))
+}
+
+unsafe extern "C" fn create(
+    ctx: *const c_void,
+    family: u32,
+    kind: Str,
+    params: Str,
+    context: Str,
+    handle: *mut *mut c_void,
+    out: *mut Output,
+) -> u32 {
+    guard(out, || {
+        // SAFETY: `ctx` is this plugin's `GuestCtx`; the strings are valid during the call.
+        let g = unsafe { &*(ctx as *const GuestCtx) };
+        let (kind, params, context) =
+            unsafe { (str_arg(kind)?, str_arg(params)?, str_arg(context)?) };
+        let declared = g
+            .declaration
+            .kinds()
+            .iter()
+            .find(|k| k.kind == kind && k.factory.family() == family)
+            .ok_or_else(|| {
+                format!(
+                    "this plugin has no {} kind `{kind}`",
+                    super::declare::family_name(family)
+                )
+            })?;
+        let params: Value = if params.is_empty() {
+            Value::Object(Default::default())
+        } else {
+            serde_json::from_str(params).map_err(|e| format!("parameters: {e}"))?
+        };
+        let object = match &declared.factory {
+            Factory::FeatureMap(f) => {
+                let c: FeatureContext = parse_context(context)?;
+                Object::FeatureMap(f(&Params::new(kind, &c.place, &params), &c).map_err(err)?)
+            }
+            Factory::Activation(f) => {
+                let c: ComponentContext = parse_context(context)?;
+                Object::Activation(f(&Params::new(kind, &c.place, &params), &c).map_err(err)?)
+            }
+            Factory::Termination(f) => {
+                let c: ComponentContext = parse_context(context)?;
+                Object::Termination(f(&Params::new(kind, &c.place, &params), &c).map_err(err)?)
+            }
+            Factory::SubPolicy(f) => {
+                let c: ComponentContext = parse_context(context)?;
+                Object::SubPolicy(f(&Params::new(kind, &c.place, &params), &c).map_err(err)?)
+            }
+            Factory::Environment(f) => {
+                let c: EnvironmentContext = parse_context(context)?;
+                Object::Environment(f(&Params::new(kind, &c.place, &params), &c).map_err(err)?)
+            }
+            Factory::Weighter(f) => {
+                let c: WeighterContext = parse_context(context)?;
+                Object::Weighter(f(&Params::new(kind, &c.place, &params), &c).map_err(err)?)
+            }
+        };
+        // SAFETY: `handle` is a valid out-pointer provided by the host.
+        unsafe { *handle = Box::into_raw(Box::new(object)) as *mut c_void };
+        Ok(())
+    })
+}
+
+unsafe extern "C" fn destroy(handle: *mut c_void) {
+    if handle.is_null() {
+        return;
+    }
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: `handle` came from `create` and is destroyed once.
+        drop(unsafe { Box::from_raw(handle as *mut Object) });
+    }));
+}
+
+unsafe extern "C" fn call(handle: *mut c_void, m: u32, args: *const Args, out: *mut Output) -> u32 {
+    guard(out, || {
+        if handle.is_null() || args.is_null() || out.is_null() {
+            return Err("null handle or argument".into());
+        }
+        // SAFETY: the host passes a live handle from `create`, valid arguments and output; it
+        // holds the object exclusively for mutating methods and shares it only for reading ones.
+        unsafe {
+            let args = &*args;
+            let out = &mut *out;
+            if is_mutating(m) {
+                dispatch_mut(&mut *(handle as *mut Object), m, args, out)
+            } else {
+                dispatch_ref(&*(handle as *const Object), m, args, out)
+            }
+        }
+    })
+}
+
+unsafe extern "C" fn free(out: *mut Output) {
+    // SAFETY: `out` was filled by this plugin.
+    let _ = catch_unwind(AssertUnwindSafe(|| unsafe { release(out) }));
+}
+
+/// Builds the plugin's entry table from its declaration (called once by the code that
+/// [`export_plugin!`](crate::export_plugin) generates). Returns null if the declaration panics
+/// or names its kinds badly; the host then refuses the plugin with a message.
+pub fn entry(declare: fn() -> PluginDeclaration) -> *const PluginApi {
+    let built = catch_unwind(|| {
+        let declaration = declare();
+        let description = declaration.describe().to_string();
+        GuestCtx {
+            declaration,
+            description,
+        }
+    });
+    match built {
+        Ok(ctx) => {
+            let ctx: &'static GuestCtx = Box::leak(Box::new(ctx));
+            let api: &'static PluginApi = Box::leak(Box::new(PluginApi {
+                abi_version: abi::ABI_VERSION,
+                size: std::mem::size_of::<PluginApi>(),
+                ctx: ctx as *const GuestCtx as *const c_void,
+                describe,
+                create,
+                destroy,
+                call,
+                free,
+            }));
+            api
+        }
+        Err(_) => std::ptr::null(),
+    }
+}

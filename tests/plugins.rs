@@ -1,0 +1,554 @@
+//! Plugins end to end: the example plugins are built, loaded through the C boundary, pass the
+//! conformance kit, and take part in EM and in the RL loop; broken plugins are refused or
+//! reported with clear errors while the host keeps running.
+
+#![allow(clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use optinf_framework::data::{Action, Dataset};
+use optinf_framework::em::{Silent, fit};
+use optinf_framework::env::{Environment, Step};
+use optinf_framework::plugin::{PluginError, load_plugin};
+use optinf_framework::policy::ActionMode;
+use optinf_framework::registry::{EnvironmentContext, WeighterContext};
+use optinf_framework::rng::{seeded, streams};
+use optinf_framework::spec::{EmSpec, InitSpec};
+use optinf_framework::{Error, OptionModel, Registry, Result, Space};
+use optinf_rl::rl_loop::{RlSettings, run_rl};
+use rand::{Rng, RngExt};
+use serde_json::{Value, json};
+
+/// The folder the test binary's profile writes libraries to (`target/<profile>`).
+fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    exe.parent().unwrap().parent().unwrap().to_path_buf()
+}
+
+/// Builds every plugin crate (examples and broken fixtures) once, with the profile of this test.
+fn built() -> &'static PathBuf {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.current_dir(env!("CARGO_MANIFEST_DIR"))
+            .arg("build")
+            .arg("--quiet");
+        if !cfg!(debug_assertions) {
+            cmd.arg("--release");
+        }
+        for p in [
+            "optinf-plugin-squashed-gaussian",
+            "optinf-plugin-mountain-car",
+            "optinf-plugin-rwr-weighter",
+            "optinf-test-plugin-broken-abi",
+            "optinf-test-plugin-no-entry",
+            "optinf-test-plugin-misbehaving",
+            "optinf-test-plugin-unnamed",
+            "optinf-test-plugin-panicking-declaration",
+        ] {
+            cmd.args(["-p", p]);
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "building the plugins failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        profile_dir()
+    })
+}
+
+fn lib(name: &str) -> PathBuf {
+    let file = format!(
+        "{}{name}{}",
+        std::env::consts::DLL_PREFIX,
+        std::env::consts::DLL_SUFFIX
+    );
+    built().join(file)
+}
+
+fn registry_with(names: &[&str]) -> Registry {
+    let mut r = optinf::registry().unwrap();
+    for n in names {
+        load_plugin(&lib(n), &mut r).unwrap();
+    }
+    r
+}
+
+fn plugin_error(e: Error) -> PluginError {
+    match e {
+        Error::Plugin(p) => *p,
+        other => panic!("expected a plugin error, got {other}"),
+    }
+}
+
+#[test]
+fn every_example_plugin_passes_the_conformance_kit_through_the_boundary() {
+    for name in [
+        "optinf_plugin_squashed_gaussian",
+        "optinf_plugin_mountain_car",
+        "optinf_plugin_rwr_weighter",
+    ] {
+        let check = optinf::plugin_check::check_plugin(&lib(name)).unwrap();
+        assert!(check.passed(), "{}", check.table());
+        assert!(
+            check.reports.iter().all(|r| r.checks.len() >= 6),
+            "{}",
+            check.table()
+        );
+    }
+}
+
+#[test]
+fn plugin_check_command_passes_examples_and_fails_the_misbehaving_plugin() {
+    let ok = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .args(["plugin", "check"])
+        .arg(lib("optinf_plugin_rwr_weighter"))
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stdout)
+    );
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("0 failed"));
+    let bad = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .env("RUST_BACKTRACE", "0")
+        .args(["plugin", "check"])
+        .arg(lib("optinf_test_plugin_misbehaving"))
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let table = String::from_utf8_lossy(&bad.stdout);
+    for expected in [
+        "misbehaving/unnormalised  rows_sum_to_one",
+        "sums to 1.349",
+        "misbehaving/panicky",
+        "panicked: sample is broken on purpose",
+        "misbehaving/nan",
+        "returned NaN at row 0",
+    ] {
+        assert!(table.contains(expected), "missing `{expected}` in\n{table}");
+    }
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("conformance checks failed"));
+}
+
+/// Rows of `Box(2)` states drawn uniformly at every step.
+#[derive(Debug)]
+struct UniformStates {
+    t: usize,
+}
+
+impl Environment for UniformStates {
+    fn kind(&self) -> &str {
+        "uniform_states"
+    }
+    fn observation_space(&self) -> Space {
+        Space::boxed(vec![-1.0, -1.0], vec![1.0, 1.0])
+    }
+    fn action_space(&self) -> Space {
+        Space::boxed(vec![-2.0], vec![3.0])
+    }
+    fn max_steps(&self) -> usize {
+        100
+    }
+    fn reset(&mut self, rng: &mut dyn Rng) -> Result<Vec<f64>> {
+        self.t = 0;
+        Ok(vec![
+            rng.random::<f64>() * 2.0 - 1.0,
+            rng.random::<f64>() * 2.0 - 1.0,
+        ])
+    }
+    fn step(&mut self, _: &Action, rng: &mut dyn Rng) -> Result<Step> {
+        self.t += 1;
+        Ok(Step {
+            observation: vec![
+                rng.random::<f64>() * 2.0 - 1.0,
+                rng.random::<f64>() * 2.0 - 1.0,
+            ],
+            reward: 0.0,
+            terminated: false,
+            truncated: self.t >= 100,
+        })
+    }
+    fn to_spec(&self) -> Value {
+        json!({})
+    }
+}
+
+/// EM with the plugin's squashed-Gaussian sub-policies: data drawn from a known two-option model
+/// of that kind; EM recovers both latent means (up to permutation) and never lowers the
+/// likelihood.
+#[test]
+fn em_fits_a_model_with_the_plugin_sub_policy() {
+    let registry = registry_with(&["optinf_plugin_squashed_gaussian"]);
+    let mut env = UniformStates { t: 0 };
+    let truth = json!({
+        "options": 2,
+        "features": {"lin": {"type": "bias", "input": "state"}},
+        "activation": {"type": "softmax", "features": "lin", "weights": [[3.0, 0.0, 0.0]]},
+        "termination": {"type": "constant", "p": 0.1},
+        "sub_policy": [
+            {"type": "bounded/squashed_gaussian", "features": "lin", "weights": [[1.0, -1.0, 1.5]], "std": [0.3]},
+            {"type": "bounded/squashed_gaussian", "features": "lin", "weights": [[-1.0, 0.5, -1.5]], "std": [0.3]}
+        ],
+        "init": {"type": "none"}
+    });
+    let spec = OptionModel::parse_spec(&truth.to_string(), "truth").unwrap();
+    let model = OptionModel::build(
+        &spec,
+        &registry,
+        Some(&env.observation_space()),
+        Some(&env.action_space()),
+    )
+    .unwrap();
+    let trajectories: Vec<_> = (0..20)
+        .map(|i| {
+            let mut rng = seeded(4, streams::ROLLOUT_BASE + i);
+            model
+                .rollout(&mut env, ActionMode::Sample, None, &mut rng)
+                .unwrap()
+        })
+        .collect();
+    let data = Dataset::new(env.observation_space(), env.action_space(), trajectories).unwrap();
+    let fit_spec = json!({
+        "options": 2,
+        "features": {"lin": {"type": "bias", "input": "state"}},
+        "activation": {"type": "softmax", "features": "lin"},
+        "termination": {"type": "logistic", "features": "lin"},
+        "sub_policy": {"type": "bounded/squashed_gaussian", "features": "lin"}
+    });
+    let spec = OptionModel::parse_spec(&fit_spec.to_string(), "fit").unwrap();
+    let mut learned = OptionModel::for_data(&spec, &registry, &data).unwrap();
+    let em = EmSpec {
+        iterations: 60,
+        tolerance: 1e-9,
+        ..EmSpec::default()
+    };
+    let out = fit(
+        &mut learned,
+        &data,
+        None,
+        &InitSpec::default(),
+        1,
+        &em,
+        &mut Silent,
+    )
+    .unwrap();
+    let lls: Vec<f64> = out.best.history.iter().map(|r| r.log_likelihood).collect();
+    for w in lls.windows(2) {
+        assert!(
+            w[1] >= w[0] - 1e-6 * w[0].abs(),
+            "log-likelihood fell: {lls:?}"
+        );
+    }
+    let truth_w = [[1.0, -1.0, 1.5], [-1.0, 0.5, -1.5]];
+    let got: Vec<Vec<f64>> = (0..2)
+        .map(|o| learned.sub_policies()[o].component.parameters()[..3].to_vec())
+        .collect();
+    let dist = |a: &[f64], b: &[f64; 3]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let best = (dist(&got[0], &truth_w[0]).max(dist(&got[1], &truth_w[1])))
+        .min(dist(&got[0], &truth_w[1]).max(dist(&got[1], &truth_w[0])));
+    // 2 000 samples, latent std 0.3: the standard error of each weight is ≈ 0.3·√(3/1000) ≈ 0.016.
+    assert!(
+        best < 0.15,
+        "latent weights {got:?} vs {truth_w:?} (max abs error {best})"
+    );
+    // The model saves and reloads with its plugin kinds.
+    let again = OptionModel::build(
+        &OptionModel::parse_spec(&learned.to_json_string(), "saved").unwrap(),
+        &registry,
+        None,
+        None,
+    )
+    .unwrap();
+    assert_eq!(again.to_json_string(), learned.to_json_string());
+}
+
+#[test]
+fn an_episode_of_the_plugin_environment_runs() {
+    let registry = registry_with(&["optinf_plugin_mountain_car"]);
+    let mut env = registry
+        .build_environment(
+            "mountaincar/mountain_car",
+            &json!({"steps": 150}),
+            &EnvironmentContext {
+                place: "env".into(),
+            },
+        )
+        .unwrap();
+    assert_eq!(env.action_space(), Space::discrete(3));
+    let spec = json!({
+        "options": 2,
+        "activation": {"type": "softmax"},
+        "termination": {"type": "logistic"},
+        "sub_policy": [{"type": "categorical", "probs": [0.9, 0.05, 0.05]}, {"type": "categorical", "probs": [0.05, 0.05, 0.9]}],
+        "init": {"type": "none"}
+    });
+    let spec = OptionModel::parse_spec(&spec.to_string(), "spec").unwrap();
+    let model = OptionModel::build(
+        &spec,
+        &registry,
+        Some(&env.observation_space()),
+        Some(&env.action_space()),
+    )
+    .unwrap();
+    let mut rng = seeded(1, 0);
+    let t = model
+        .rollout(env.as_mut(), ActionMode::Sample, None, &mut rng)
+        .unwrap();
+    assert!(t.len() > 1 && t.len() <= 150);
+    assert_eq!(t.total_reward(), -(t.len() as f64));
+    // Same seed, same episode: the plugin environment's randomness comes from the host's seed.
+    let mut env2 = registry
+        .build_environment(
+            "mountaincar/mountain_car",
+            &json!({"steps": 150}),
+            &EnvironmentContext {
+                place: "env".into(),
+            },
+        )
+        .unwrap();
+    let mut rng = seeded(1, 0);
+    assert_eq!(
+        model
+            .rollout(env2.as_mut(), ActionMode::Sample, None, &mut rng)
+            .unwrap(),
+        t
+    );
+}
+
+#[test]
+fn the_plugin_weighter_drives_the_rl_loop() {
+    let registry = registry_with(&["optinf_plugin_rwr_weighter"]);
+    let map = ".....G\n......\n......\n......\n......\nS.....\n";
+    let env_spec = json!({"map_text": map, "steps": 100});
+    let make_env = || {
+        registry.build_environment(
+            "grid",
+            &env_spec,
+            &EnvironmentContext {
+                place: "env".into(),
+            },
+        )
+    };
+    let env = make_env().unwrap();
+    let spec = json!({
+        "options": 2,
+        "activation": {"type": "tabular"},
+        "termination": {"type": "tabular"},
+        "sub_policy": {"type": "categorical"}
+    });
+    let spec = OptionModel::parse_spec(&spec.to_string(), "spec").unwrap();
+    let mut model = OptionModel::build(
+        &spec,
+        &registry,
+        Some(&env.observation_space()),
+        Some(&env.action_space()),
+    )
+    .unwrap();
+    optinf_framework::em::initialize(&mut model, None, &InitSpec::Perturb { scale: 0.5 }, 3)
+        .unwrap();
+    let ctx = WeighterContext {
+        place: "weighter".into(),
+        options: 2,
+        observation_space: env.observation_space(),
+        action_space: env.action_space(),
+    };
+    let mut w = registry
+        .build_weighter("rwr/reward_weighted", &json!({"beta": 3.0}), &ctx)
+        .unwrap();
+    let settings = RlSettings {
+        iterations: 25,
+        episodes: 10,
+        em_iterations: 1,
+        damping: 0.5,
+        reuse: 1,
+        min_option_mass: 1e-3,
+        evaluation_every: 0,
+        evaluation_episodes: 20,
+    };
+    let reports = run_rl(
+        &mut model,
+        &make_env,
+        w.as_mut(),
+        &settings,
+        3,
+        &mut |_: &_| Ok(()),
+    )
+    .unwrap();
+    let first = reports[0].training.steps_to_goal;
+    let last = reports.last().unwrap().evaluation.clone().unwrap();
+    assert!(
+        last.steps_to_goal < 0.5 * first,
+        "steps to goal {first} → {}",
+        last.steps_to_goal
+    );
+    assert!(
+        reports[0].diagnostics.contains_key("ess"),
+        "{:?}",
+        reports[0].diagnostics
+    );
+}
+
+fn load_err(name: &str) -> PluginError {
+    let mut r = optinf::registry().unwrap();
+    plugin_error(load_plugin(&lib(name), &mut r).unwrap_err())
+}
+
+#[test]
+fn broken_plugins_are_refused_with_clear_errors() {
+    assert!(matches!(
+        load_err("optinf_test_plugin_broken_abi"),
+        PluginError::AbiMismatch {
+            plugin: 999,
+            host: 1,
+            ..
+        }
+    ));
+    assert!(matches!(
+        load_err("optinf_test_plugin_no_entry"),
+        PluginError::MissingEntryPoint { .. }
+    ));
+    let e = load_err("optinf_test_plugin_unnamed");
+    assert!(e.to_string().contains("clash with built-in"), "{e}");
+    let e = load_err("optinf_test_plugin_panicking_declaration");
+    assert!(e.to_string().contains("panicked while declaring"), "{e}");
+    let mut r = optinf::registry().unwrap();
+    let e = plugin_error(load_plugin(Path::new("no/such/plugin.so"), &mut r).unwrap_err());
+    assert!(
+        matches!(e, PluginError::Open { .. }) && e.to_string().contains("no such file"),
+        "{e}"
+    );
+    let not_a_library =
+        std::env::temp_dir().join(format!("optinf-not-a-library-{}.so", std::process::id()));
+    std::fs::write(&not_a_library, "not a library").unwrap();
+    let e = plugin_error(load_plugin(&not_a_library, &mut r).unwrap_err());
+    assert!(matches!(e, PluginError::Open { .. }), "{e}");
+    let _ = std::fs::remove_file(&not_a_library);
+    // The same plugin name from another file clashes with the one already loaded.
+    load_plugin(&lib("optinf_plugin_mountain_car"), &mut r).unwrap();
+    let copy = std::env::temp_dir().join(format!(
+        "optinf-copy-{}-{}",
+        std::process::id(),
+        lib("optinf_plugin_mountain_car")
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+    ));
+    std::fs::copy(lib("optinf_plugin_mountain_car"), &copy).unwrap();
+    let mut r2 = optinf::registry().unwrap();
+    let e = plugin_error(load_plugin(&copy, &mut r2).unwrap_err());
+    assert!(matches!(e, PluginError::AlreadyLoaded { .. }), "{e}");
+    // The host is still running and can still use the good plugin.
+    assert!(
+        r.environments()
+            .known()
+            .contains(&"mountaincar/mountain_car".to_string())
+    );
+}
+
+#[test]
+fn a_panicking_or_nan_plugin_method_is_an_error_and_the_host_keeps_running() {
+    let registry = registry_with(&["optinf_test_plugin_misbehaving"]);
+    let space = Space::boxed(vec![-1.0, -1.0], vec![1.0, 1.0]);
+    let spec = json!({
+        "options": 2,
+        "activation": {"type": "misbehaving/nan"},
+        "termination": {"type": "constant", "p": 0.5},
+        "sub_policy": {"type": "misbehaving/panicky"},
+        "init": {"type": "none"}
+    });
+    let spec = OptionModel::parse_spec(&spec.to_string(), "spec").unwrap();
+    let model = OptionModel::build(
+        &spec,
+        &registry,
+        Some(&space),
+        Some(&Space::boxed(vec![-1.0], vec![1.0])),
+    )
+    .unwrap();
+    let mut env = UniformStates { t: 0 };
+    let mut rng = seeded(1, 0);
+    let e = model
+        .decide(&[0.1, 0.2], None, ActionMode::Sample, &mut rng)
+        .unwrap_err();
+    assert!(e.to_string().contains("returned NaN"), "{e}");
+    let states = optinf_framework::nalgebra::DMatrix::from_row_slice(1, 2, &[0.1, 0.2]);
+    let f = model.features(&states).unwrap();
+    let e = model.sub_policies()[0]
+        .component
+        .sample(&[0.1, 0.2], &mut rng)
+        .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("panicked: sample is broken on purpose"),
+        "{e}"
+    );
+    let e = model.sub_policies()[0]
+        .component
+        .log_prob(
+            f.get(model.sub_policies()[0].node),
+            &optinf_framework::Actions::Continuous(optinf_framework::nalgebra::DMatrix::zeros(
+                1, 1,
+            )),
+        )
+        .unwrap_err();
+    assert!(e.to_string().contains("log_prob panicked"), "{e}");
+    // Still alive: the host goes on with ordinary work.
+    assert_eq!(env.reset(&mut rng).unwrap().len(), 2);
+}
+
+/// A spec names the plugin to load and uses its kind by name alone: the pendulum imitation with
+/// the plugin's bounded sub-policy (quick variant), through `optinf run`.
+#[test]
+fn a_spec_names_its_plugin_and_uses_its_kind() {
+    let spec_path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/pendulum-imitation-plugin.json");
+    let mut spec: Value =
+        serde_json::from_str(&std::fs::read_to_string(&spec_path).unwrap()).unwrap();
+    spec["plugins"] = json!([lib("optinf_plugin_squashed_gaussian")]);
+    let dir = std::env::temp_dir().join(format!("optinf-plugin-spec-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec_file = dir.join("spec.json");
+    std::fs::write(&spec_file, spec.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .args(["run", "--quick", "--out"])
+        .arg(dir.join("run"))
+        .arg(&spec_file)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run/summary.json")).unwrap())
+            .unwrap();
+    let v = &summary["variants"][0];
+    assert!(v["success_rate"]["mean"].as_f64().unwrap() >= 0.8, "{v}");
+    let model = std::fs::read_to_string(dir.join("run/models/options-3/seed-0.json")).unwrap();
+    assert!(model.contains("bounded/squashed_gaussian"));
+    // The command line's --plugin makes the kinds visible to `optinf list`.
+    let list = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .arg("--plugin")
+        .arg(lib("optinf_plugin_squashed_gaussian"))
+        .arg("list")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&list.stdout);
+    assert!(
+        text.contains("bounded/squashed_gaussian") && text.contains("plugin `bounded`"),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
