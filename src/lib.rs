@@ -50,6 +50,7 @@ pub fn resolve_plugins(
         .collect()
 }
 
+pub mod bench;
 pub mod plugin_check;
 
 pub mod experiment;

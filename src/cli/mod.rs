@@ -1,5 +1,6 @@
 //! The subcommands of `optinf`.
 
+mod bench;
 mod demos;
 mod fit;
 mod list;
@@ -82,6 +83,24 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Run the benchmark suite (medians over repetitions; `--json` adds machine-readable lines).
+    Bench {
+        /// Print a `JSON {...}` line after each figure.
+        #[arg(long)]
+        json: bool,
+        /// Smaller sizes and fewer repetitions.
+        #[arg(long)]
+        quick: bool,
+        /// Only figures whose name starts with this (repeatable), e.g. `estep/K8`.
+        #[arg(long)]
+        only: Vec<String>,
+        /// The linear-Gaussian plugin for the overhead figure (default: next to this program).
+        #[arg(long)]
+        plugin_lib: Option<PathBuf>,
+    },
+    /// (internal) Measures the E-step's peak memory in a fresh process.
+    #[command(hide = true)]
+    BenchMemoryProbe,
     /// Work with plugins.
     Plugin {
         #[command(subcommand)]
@@ -141,6 +160,16 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         Command::Plugin {
             command: PluginCommand::Check { path },
         } => run::check_plugin(&path),
+        Command::Bench {
+            json,
+            quick,
+            only,
+            plugin_lib,
+        } => bench::run(json, quick, only, plugin_lib),
+        Command::BenchMemoryProbe => {
+            println!("{}", optinf::bench::memory_probe()?);
+            Ok(())
+        }
         Command::Run {
             spec,
             quick,

@@ -71,14 +71,15 @@ pub fn tables(model: &OptionModel, data: &PreparedData) -> Result<OptionTables> 
         .map_err(|e| data.place_error(e))
 }
 
-/// Runs the E-step on every trajectory.
-pub fn e_step(model: &OptionModel, data: &PreparedData) -> Result<EStep> {
-    let tables = tables(model, data)?;
-    let posteriors = (0..data.trajectories())
-        .into_par_iter()
-        .map(|i| {
-            let (start, len) = data.span(i);
-            forward_backward(tables.slice(start, len)).map_err(|e| e.in_trajectory(i).into())
+/// The forward–backward recursion on every trajectory of a stacked table, trajectory `i` being
+/// the rows `spans[i] = (start, len)`, in parallel; the result is the same for any number of
+/// threads.
+pub fn posteriors(tables: &OptionTables, spans: &[(usize, usize)]) -> Result<EStep> {
+    let posteriors = spans
+        .par_iter()
+        .enumerate()
+        .map(|(i, (start, len))| {
+            forward_backward(tables.slice(*start, *len)).map_err(|e| e.in_trajectory(i).into())
         })
         .collect::<Result<Vec<_>>>()?;
     let log_likelihood = posteriors.iter().map(Posterior::log_likelihood).sum();
@@ -86,6 +87,13 @@ pub fn e_step(model: &OptionModel, data: &PreparedData) -> Result<EStep> {
         posteriors,
         log_likelihood,
     })
+}
+
+/// Runs the E-step on every trajectory.
+pub fn e_step(model: &OptionModel, data: &PreparedData) -> Result<EStep> {
+    let tables = tables(model, data)?;
+    let spans: Vec<(usize, usize)> = (0..data.trajectories()).map(|i| data.span(i)).collect();
+    posteriors(&tables, &spans)
 }
 
 /// The most likely (option, termination) path of every trajectory.

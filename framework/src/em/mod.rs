@@ -4,6 +4,7 @@
 
 pub mod engine;
 pub mod estep;
+pub mod fastexp;
 pub mod forward_backward;
 pub mod init;
 pub mod mstep;
@@ -14,7 +15,7 @@ pub mod viterbi;
 pub use engine::{
     EmObserver, EmOutcome, FitOutcome, IterationReport, Silent, fit, run_em, run_em_prepared,
 };
-pub use estep::{EStep, OptionStats, e_step, most_likely_paths};
+pub use estep::{EStep, OptionStats, e_step, most_likely_paths, posteriors};
 pub use forward_backward::{Posterior, forward_backward};
 pub use init::{initialize, initialize_restart};
 pub use mstep::{MStepReport, m_step};
