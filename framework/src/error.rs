@@ -60,6 +60,12 @@ pub enum Error {
         /// What was wrong and what was expected.
         message: String,
     },
+    /// A stop was asked for (Ctrl-C); the work up to `at` is complete and checkpointed.
+    #[error("interrupted after {at}; the completed work is kept (resume with --resume)")]
+    Interrupted {
+        /// The last completed unit of work.
+        at: String,
+    },
     /// A plugin could not be loaded, or a call into it failed.
     #[error(transparent)]
     Plugin(Box<crate::plugin::PluginError>),

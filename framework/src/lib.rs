@@ -34,6 +34,7 @@ pub mod em;
 pub mod env;
 pub mod error;
 pub mod graph;
+pub mod interrupt;
 pub mod io;
 pub mod model;
 pub mod plugin;

@@ -162,4 +162,22 @@ pub trait Weighter: Send + Debug {
 
     /// The weighter's settings as a JSON object (without `"type"`).
     fn to_spec(&self) -> Value;
+
+    /// The state the weighter carries from one batch to the next (a Q-table, say), for
+    /// checkpoints; `null` for a stateless weighter (the default).
+    fn state(&self) -> Value {
+        Value::Null
+    }
+
+    /// Restores a [`Weighter::state`] (resuming a checkpointed run). The default accepts `null`.
+    fn restore_state(&mut self, state: &Value) -> Result<()> {
+        if state.is_null() {
+            Ok(())
+        } else {
+            Err(Error::input(
+                self.kind().to_string(),
+                "this weighter keeps no state, but the checkpoint holds some",
+            ))
+        }
+    }
 }

@@ -19,7 +19,7 @@ use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
-use optinf_framework::error::Result;
+use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::{Params, WeighterContext};
 use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
@@ -238,5 +238,37 @@ impl Weighter for QLearning {
 
     fn to_spec(&self) -> Value {
         serde_json::to_value(&self.settings).unwrap_or(Value::Null)
+    }
+
+    /// The Q-table, `{"q": [[Q(s, a) for a] for s]}`.
+    fn state(&self) -> Value {
+        let rows: Vec<Vec<f64>> = (0..self.q.nrows())
+            .map(|s| self.q.row(s).iter().copied().collect())
+            .collect();
+        serde_json::json!({ "q": rows })
+    }
+
+    fn restore_state(&mut self, state: &Value) -> Result<()> {
+        let rows: Vec<Vec<f64>> = serde_json::from_value(state["q"].clone())
+            .map_err(|e| Error::input(&self.place, format!("checkpointed Q-table: {e}")))?;
+        if rows.len() != self.states
+            || rows
+                .iter()
+                .any(|r| r.len() != self.actions || r.iter().any(|v| !v.is_finite()))
+        {
+            return Err(Error::input(
+                &self.place,
+                format!(
+                    "the checkpointed Q-table is not {} × {} finite values",
+                    self.states, self.actions
+                ),
+            ));
+        }
+        for (s, r) in rows.iter().enumerate() {
+            for (a, v) in r.iter().enumerate() {
+                self.q[(s, a)] = *v;
+            }
+        }
+        Ok(())
     }
 }

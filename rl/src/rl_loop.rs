@@ -250,8 +250,95 @@ pub fn run_rl(
     seed: u64,
     observer: &mut dyn RlObserver,
 ) -> Result<Vec<RlIteration>> {
+    run_rl_from(
+        model,
+        make_env,
+        weighter,
+        settings,
+        seed,
+        RlProgress::default(),
+        observer,
+        &mut |_: &RlProgress, _: &OptionModel, _: &dyn Weighter| Ok(()),
+    )
+}
+
+/// What the loop carries between iterations besides the model and the weighter: the reports so
+/// far and the recent samples (the batch of the next update reuses them). With the model's
+/// parameters and the weighter's [`Weighter::state`] it is a complete checkpoint: every random
+/// stream is derived from the seed and the iteration, so a run resumed from it gives the same
+/// numbers as one that was never stopped.
+#[derive(Debug, Clone, Default)]
+pub struct RlProgress {
+    /// The reports of the completed iterations.
+    pub reports: Vec<RlIteration>,
+    /// The episodes of the last `reuse` iterations, oldest first.
+    pub recent: VecDeque<Vec<Trajectory>>,
+}
+
+impl RlProgress {
+    /// The progress as JSON (episodes in the demonstrations format).
+    pub fn to_json(
+        &self,
+        observation_space: &optinf_framework::Space,
+        action_space: &optinf_framework::Space,
+    ) -> Result<serde_json::Value> {
+        let recent = self
+            .recent
+            .iter()
+            .map(|eps| {
+                Ok(
+                    Dataset::new(observation_space.clone(), action_space.clone(), eps.clone())?
+                        .to_json_string(),
+                )
+            })
+            .collect::<Result<Vec<String>>>()?;
+        Ok(serde_json::json!({"reports": self.reports, "recent": recent}))
+    }
+
+    /// Progress from [`RlProgress::to_json`].
+    pub fn from_json(v: &serde_json::Value) -> Result<Self> {
+        let reports: Vec<RlIteration> =
+            serde_json::from_value(v["reports"].clone()).map_err(|e| {
+                optinf_framework::Error::input("RL checkpoint", format!("reports: {e}"))
+            })?;
+        let recent =
+            v["recent"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .map(|d| {
+                            Ok(Dataset::from_json_str(
+                                d.as_str().unwrap_or_default(),
+                                "RL checkpoint",
+                            )?
+                            .into_trajectories())
+                        })
+                        .collect::<Result<VecDeque<_>>>()
+                })
+                .transpose()?
+                .unwrap_or_default();
+        Ok(RlProgress { reports, recent })
+    }
+}
+
+/// Runs the loop from `progress` (the iterations it holds are done), calling `checkpoint` after
+/// every completed iteration and stopping with [`optinf_framework::Error::Interrupted`] after
+/// the checkpoint when an interrupt was requested ([`optinf_framework::interrupt`]).
+#[allow(clippy::too_many_arguments)]
+pub fn run_rl_from(
+    model: &mut OptionModel,
+    make_env: &EnvFactory<'_>,
+    weighter: &mut dyn Weighter,
+    settings: &RlSettings,
+    seed: u64,
+    progress: RlProgress,
+    observer: &mut dyn RlObserver,
+    checkpoint: &mut dyn FnMut(&RlProgress, &OptionModel, &dyn Weighter) -> Result<()>,
+) -> Result<Vec<RlIteration>> {
     settings.validate()?;
     let start = Instant::now();
+    // A resumed run's clock goes on from where the interrupted one stopped.
+    let elapsed_before = progress.reports.last().map_or(0.0, |r| r.seconds);
     let probe = make_env()?;
     let (obs, act) = (probe.observation_space(), probe.action_space());
     drop(probe);
@@ -264,9 +351,11 @@ pub fn run_rl(
         restarts: 1,
     };
     let k = model.options();
-    let mut recent: VecDeque<Vec<Trajectory>> = VecDeque::with_capacity(settings.reuse);
-    let mut reports = Vec::with_capacity(settings.iterations);
-    for l in 0..settings.iterations {
+    let RlProgress {
+        mut reports,
+        mut recent,
+    } = progress;
+    for l in reports.len()..settings.iterations {
         let base = TRAIN_BASE + ((l as u64) << 20);
         let episodes = sample_episodes(
             model,
@@ -322,10 +411,14 @@ pub fn run_rl(
             diagnostics: weights.diagnostics.clone(),
             log_likelihood: outcome.log_likelihood(),
             evaluation,
-            seconds: start.elapsed().as_secs_f64(),
+            seconds: elapsed_before + start.elapsed().as_secs_f64(),
         };
         observer.observe(&report)?;
         reports.push(report);
+        let progress = RlProgress { reports, recent };
+        checkpoint(&progress, model, weighter)?;
+        optinf_framework::interrupt::check(|| format!("RL iteration {}", l + 1))?;
+        RlProgress { reports, recent } = progress;
     }
     Ok(reports)
 }

@@ -82,6 +82,10 @@ enum Command {
         /// Reuse an existing --out folder, replacing its files.
         #[arg(long)]
         force: bool,
+        /// Continue an interrupted run in --out: finished jobs are kept, RL jobs continue from
+        /// their last completed iteration.
+        #[arg(long, conflicts_with = "force")]
+        resume: bool,
     },
     /// Run the benchmark suite (medians over repetitions; `--json` adds machine-readable lines).
     Bench {
@@ -175,7 +179,8 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             quick,
             out,
             force,
-        } => run::run(&spec, quick, out, force, &cli.plugins),
+            resume,
+        } => run::run(&spec, quick, out, force, resume, &cli.plugins),
         Command::Plot { run } => run::redraw(&run),
         Command::Demos(args) => demos::run(&args, &cli.plugins),
     }

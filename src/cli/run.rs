@@ -11,6 +11,7 @@ pub fn run(
     quick: bool,
     out: Option<PathBuf>,
     force: bool,
+    resume: bool,
     plugins: &[PathBuf],
 ) -> Result<(), Error> {
     let options = RunOptions {
@@ -19,6 +20,7 @@ pub fn run(
         force,
         progress: std::io::stderr().is_terminal(),
         plugins: plugins.to_vec(),
+        resume,
     };
     let report = run_experiment(spec, &options)?;
     let md = std::fs::read_to_string(report.folder.join("summary.md")).unwrap_or_default();

@@ -23,7 +23,7 @@ use super::spec::{ExperimentSpec, Method};
 pub const WINDOW: usize = 10;
 
 /// One (map, method, seed) job.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct ComparisonJob {
     /// The map variant.
     pub variant: String,

@@ -38,7 +38,7 @@ pub fn succeeded(success: &Success, trajectory: &Trajectory) -> bool {
 }
 
 /// What the rollouts of one model showed.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct Evaluation {
     /// Rollouts per mode.
     pub rollouts: usize,

@@ -37,6 +37,55 @@ pub struct JobResult {
     pub seconds: f64,
 }
 
+impl JobResult {
+    /// The result as JSON (data in the demonstrations format), for the run folder.
+    pub fn to_json(&self) -> Result<Value> {
+        let spaces = (
+            self.demonstrations.observation_space().clone(),
+            self.demonstrations.action_space().clone(),
+        );
+        let rollouts = Dataset::new(spaces.0, spaces.1, self.rollouts.clone())
+            .map(|d| d.to_json_string())
+            .ok();
+        Ok(json!({
+            "variant": self.variant,
+            "seed": self.seed,
+            "history": self.history,
+            "converged": self.converged,
+            "model": self.model,
+            "demonstrations": self.demonstrations.to_json_string(),
+            "rollouts": rollouts,
+            "evaluation": self.evaluation,
+            "seconds": self.seconds,
+        }))
+    }
+
+    /// A result written by [`JobResult::to_json`].
+    pub fn from_json(v: &Value) -> Result<Self> {
+        let bad = |what: &str, e: String| Error::input("saved job", format!("{what}: {e}"));
+        let rollouts = match v["rollouts"].as_str() {
+            Some(text) => Dataset::from_json_str(text, "saved job rollouts")?.into_trajectories(),
+            None => Vec::new(),
+        };
+        Ok(JobResult {
+            variant: v["variant"].as_str().unwrap_or_default().to_string(),
+            seed: v["seed"].as_u64().unwrap_or(0),
+            history: serde_json::from_value(v["history"].clone())
+                .map_err(|e| bad("history", e.to_string()))?,
+            converged: v["converged"].as_bool().unwrap_or(false),
+            model: v["model"].as_str().unwrap_or_default().to_string(),
+            demonstrations: Dataset::from_json_str(
+                v["demonstrations"].as_str().unwrap_or_default(),
+                "saved job demonstrations",
+            )?,
+            rollouts,
+            evaluation: serde_json::from_value(v["evaluation"].clone())
+                .map_err(|e| bad("evaluation", e.to_string()))?,
+            seconds: v["seconds"].as_f64().unwrap_or(0.0),
+        })
+    }
+}
+
 /// Summary statistics of a job for the metrics file.
 #[derive(Debug, Clone, Serialize)]
 pub struct JobSummary {
@@ -174,7 +223,9 @@ pub fn run_job(
     let mut history = Vec::new();
     let mut observer = |r: &IterationReport| -> Result<()> {
         history.push(r.clone());
-        Ok(())
+        optinf_framework::interrupt::check(|| {
+            format!("EM iteration {} of {variant}, seed {seed}", r.iteration)
+        })
     };
     let fitted = fit(
         &mut model,

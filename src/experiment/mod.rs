@@ -41,6 +41,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Plugin libraries to load besides the spec's own `plugins`.
     pub plugins: Vec<PathBuf>,
+    /// Continue the interrupted run in `out`: finished jobs are read back, an RL job continues
+    /// from its last checkpointed iteration, the rest runs.
+    pub resume: bool,
 }
 
 /// What a run produced.
@@ -197,11 +200,28 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
     let variants = variants(&spec, &value)?;
     // Check every variant's model and environment before any work starts.
     check_variants(&registry, &variants)?;
-    let folder = match &options.out {
-        Some(p) => RunFolder::create(p, options.force)?,
-        None => RunFolder::fresh(Path::new("runs"), &spec.name)?,
+    let folder = if options.resume {
+        let out = options.out.as_ref().ok_or_else(|| {
+            Error::input("--resume", "name the run folder to resume with --out DIR")
+        })?;
+        let folder = RunFolder::open(out)?;
+        let recorded: Value = serde_json::from_str(&read_text(&folder.path("spec.json"))?)
+            .map_err(|e| Error::json(folder.path("spec.json").display().to_string(), &e))?;
+        if recorded != value {
+            return Err(Error::input(
+                out.display().to_string(),
+                "the run folder was started with another spec (or another --quick or --plugin); resume with the same ones, or start a new run",
+            ));
+        }
+        folder
+    } else {
+        let folder = match &options.out {
+            Some(p) => RunFolder::create(p, options.force)?,
+            None => RunFolder::fresh(Path::new("runs"), &spec.name)?,
+        };
+        folder.write_json("spec.json", &value)?;
+        folder
     };
-    folder.write_json("spec.json", &value)?;
     let seeds = spec.seeds.list();
     let jobs: Vec<(usize, u64)> = (0..variants.len())
         .flat_map(|v| seeds.iter().map(move |s| (v, *s)))
@@ -214,9 +234,11 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
         ExperimentKind::Reinforcement => {
             run_reinforcement(&registry, &variants, &jobs, &folder, &bar)?
         }
-        ExperimentKind::Comparison => run_comparison(&registry, &variants, &seeds, &bar)?,
+        ExperimentKind::Comparison => run_comparison(&registry, &variants, &seeds, &folder, &bar)?,
     };
     bar.finish_and_clear();
+    // Every job is finished and saved: the checkpoints of interrupted ones are spent.
+    let _ = std::fs::remove_dir_all(folder.path("checkpoints"));
     let metrics = folder.path("metrics.jsonl");
     if metrics.exists() {
         std::fs::remove_file(&metrics).map_err(|e| Error::io(&metrics, e))?;
@@ -242,6 +264,17 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
 
 type Outputs = (Vec<Value>, Value, String);
 
+/// A finished job saved in the run folder, if there is one.
+fn read_saved(path: &Path) -> Result<Option<Value>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = read_text(path)?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| Error::json(path.display().to_string(), &e))
+}
+
 fn run_imitation(
     registry: &optinf_framework::Registry,
     spec: &ExperimentSpec,
@@ -259,7 +292,14 @@ fn run_imitation(
         .par_iter()
         .map(|(v, seed)| {
             let (name, vspec) = &variants[*v];
-            let r = run_job(registry, vspec, name, *seed, file_data.as_ref());
+            let saved = folder.path(&format!("jobs/{name}/seed-{seed}.json"));
+            let r = match read_saved(&saved)? {
+                Some(v) => JobResult::from_json(&v),
+                None => run_job(registry, vspec, name, *seed, file_data.as_ref()).and_then(|r| {
+                    folder.write_json(&format!("jobs/{name}/seed-{seed}.json"), &r.to_json()?)?;
+                    Ok(r)
+                }),
+            };
             bar.inc(1);
             r
         })
@@ -325,7 +365,23 @@ fn run_reinforcement(
         .par_iter()
         .map(|(v, seed)| {
             let (name, vspec) = &variants[*v];
-            let r = reinforcement::run_job(registry, vspec, name, *seed);
+            let saved = folder.path(&format!("jobs/{name}/seed-{seed}.json"));
+            let checkpoint = folder.path(&format!("checkpoints/{name}/seed-{seed}.json"));
+            let r = match read_saved(&saved)? {
+                Some(v) => RlJobResult::from_json(&v),
+                None => reinforcement::run_job_checkpointed(
+                    registry,
+                    vspec,
+                    name,
+                    *seed,
+                    Some(&checkpoint),
+                )
+                .and_then(|r| {
+                    folder.write_json(&format!("jobs/{name}/seed-{seed}.json"), &r.to_json()?)?;
+                    let _ = std::fs::remove_file(&checkpoint);
+                    Ok(r)
+                }),
+            };
             bar.inc(1);
             r
         })
@@ -365,6 +421,7 @@ fn run_comparison(
     registry: &optinf_framework::Registry,
     variants: &[(String, ExperimentSpec)],
     seeds: &[u64],
+    folder: &RunFolder,
     bar: &ProgressBar,
 ) -> Result<Outputs> {
     let mut jobs = Vec::new();
@@ -376,16 +433,25 @@ fn run_comparison(
         }
     }
     bar.set_length(jobs.len() as u64);
-    let results: Vec<comparison::ComparisonJob> = jobs
-        .par_iter()
-        .map(|(v, m, seed)| {
-            let (name, spec) = &variants[*v];
-            let methods = spec.methods.as_deref().unwrap_or_default();
-            let r = comparison::run_job(registry, spec, name, &methods[*m], *seed);
-            bar.inc(1);
-            r
-        })
-        .collect::<Result<_>>()?;
+    let results: Vec<comparison::ComparisonJob> =
+        jobs.par_iter()
+            .map(|(v, m, seed)| {
+                let (name, spec) = &variants[*v];
+                let methods = spec.methods.as_deref().unwrap_or_default();
+                let rel = format!("jobs/{name}/method-{m}/seed-{seed}.json");
+                let r = match read_saved(&folder.path(&rel))? {
+                    Some(v) => serde_json::from_value(v)
+                        .map_err(|e| Error::input(rel.clone(), format!("saved job: {e}"))),
+                    None => comparison::run_job(registry, spec, name, &methods[*m], *seed)
+                        .and_then(|r| {
+                            folder.write_json(&rel, &r)?;
+                            Ok(r)
+                        }),
+                };
+                bar.inc(1);
+                r
+            })
+            .collect::<Result<_>>()?;
     let lines: Vec<Value> = results.iter().flat_map(comparison::metric_lines).collect();
     let mut summaries = Vec::new();
     let mut optimal = Vec::new();

@@ -7,8 +7,8 @@ use optinf_framework::data::Trajectory;
 use optinf_framework::em::initialize;
 use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::{Registry, WeighterContext, split_kind};
-use optinf_framework::{ModelSpec, OptionModel, Space};
-use optinf_rl::rl_loop::{RlIteration, run_rl};
+use optinf_framework::{Dataset, ModelSpec, OptionModel, Space};
+use optinf_rl::rl_loop::{RlIteration, RlProgress, run_rl_from};
 use serde::Serialize;
 use serde_json::{Value, json};
 
@@ -39,6 +39,56 @@ pub struct RlJobResult {
     pub action_space: Space,
     /// Wall time.
     pub seconds: f64,
+}
+
+impl RlJobResult {
+    /// The result as JSON (trajectories in the demonstrations format), for the run folder.
+    pub fn to_json(&self) -> Result<Value> {
+        let rollouts = Dataset::new(
+            self.observation_space.clone(),
+            self.action_space.clone(),
+            self.rollouts.clone(),
+        )
+        .map(|d| d.to_json_string())
+        .ok();
+        Ok(json!({
+            "variant": self.variant,
+            "seed": self.seed,
+            "iterations": self.iterations,
+            "model": self.model,
+            "evaluation": self.evaluation,
+            "rollouts": rollouts,
+            "optimal_steps": self.optimal_steps,
+            "observation_space": self.observation_space,
+            "action_space": self.action_space,
+            "seconds": self.seconds,
+        }))
+    }
+
+    /// A result written by [`RlJobResult::to_json`].
+    pub fn from_json(v: &Value) -> Result<Self> {
+        let bad = |what: &str, e: String| Error::input("saved job", format!("{what}: {e}"));
+        let rollouts = match v["rollouts"].as_str() {
+            Some(text) => Dataset::from_json_str(text, "saved job rollouts")?.into_trajectories(),
+            None => Vec::new(),
+        };
+        Ok(RlJobResult {
+            variant: v["variant"].as_str().unwrap_or_default().to_string(),
+            seed: v["seed"].as_u64().unwrap_or(0),
+            iterations: serde_json::from_value(v["iterations"].clone())
+                .map_err(|e| bad("iterations", e.to_string()))?,
+            model: v["model"].as_str().unwrap_or_default().to_string(),
+            evaluation: serde_json::from_value(v["evaluation"].clone())
+                .map_err(|e| bad("evaluation", e.to_string()))?,
+            rollouts,
+            optimal_steps: v["optimal_steps"].as_f64(),
+            observation_space: serde_json::from_value(v["observation_space"].clone())
+                .map_err(|e| bad("observation_space", e.to_string()))?,
+            action_space: serde_json::from_value(v["action_space"].clone())
+                .map_err(|e| bad("action_space", e.to_string()))?,
+            seconds: v["seconds"].as_f64().unwrap_or(0.0),
+        })
+    }
 }
 
 /// A job's summary.
@@ -131,6 +181,18 @@ pub fn run_job(
     variant: &str,
     seed: u64,
 ) -> Result<RlJobResult> {
+    run_job_checkpointed(registry, spec, variant, seed, None)
+}
+
+/// [`run_job`] with a checkpoint file: written (atomically) after every RL iteration with the
+/// model, the weighter's state and the loop's progress, and resumed from when it exists.
+pub fn run_job_checkpointed(
+    registry: &Registry,
+    spec: &ExperimentSpec,
+    variant: &str,
+    seed: u64,
+    checkpoint: Option<&std::path::Path>,
+) -> Result<RlJobResult> {
     let start = Instant::now();
     let rl = spec
         .rl
@@ -169,13 +231,43 @@ pub fn run_job(
             action_space: env.action_space(),
         },
     )?;
-    let iterations = run_rl(
+    let mut progress = RlProgress::default();
+    if let Some(path) = checkpoint.filter(|p| p.exists()) {
+        let text = optinf_framework::io::read_text(path)?;
+        let v: Value =
+            serde_json::from_str(&text).map_err(|e| Error::json(path.display().to_string(), &e))?;
+        let saved = OptionModel::parse_spec(
+            v["model"].as_str().unwrap_or_default(),
+            &path.display().to_string(),
+        )?;
+        model = OptionModel::build(&saved, registry, None, None)?;
+        weighter.restore_state(&v["weighter_state"])?;
+        progress = RlProgress::from_json(&v["progress"])?;
+    }
+    let (obs, act) = (env.observation_space(), env.action_space());
+    let mut save = |p: &RlProgress,
+                    m: &OptionModel,
+                    w: &dyn optinf_framework::Weighter|
+     -> Result<()> {
+        if let Some(path) = checkpoint {
+            let v = json!({"model": m.to_json_string(), "weighter_state": w.state(), "progress": p.to_json(&obs, &act)?});
+            optinf_framework::io::write_atomic(
+                path,
+                v.to_string().as_bytes(),
+                optinf_framework::io::Overwrite::Replace,
+            )?;
+        }
+        Ok(())
+    };
+    let iterations = run_rl_from(
         &mut model,
         &make_env,
         weighter.as_mut(),
         &rl,
         seed,
+        progress,
         &mut |_: &RlIteration| Ok(()),
+        &mut save,
     )?;
     let (evaluation, rollouts) = evaluate(
         &model,

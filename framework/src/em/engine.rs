@@ -18,7 +18,7 @@ use crate::spec::EmSpec;
 use crate::weighter::RlWeights;
 
 /// What the observer hears after every E-step.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IterationReport {
     /// 0 for the initial parameters, then the number of M-steps taken.
     pub iteration: usize,
