@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""Runs optinf's benchmark suite and the peer benchmarks back to back, then prints one table of
+ratios (issue 8). Both sides run in the same session on the same machine: quote the ratios, not
+the absolute times (the machines are shared and noisy).
+
+Usage: scripts/bench_vs_peers.py [--quick] [--peers-dir /work/shared/bench] [--out DIR]
+                                 [--skip-peers] [--skip-optinf]
+Writes DIR/optinf.jsonl, DIR/peers/*.log and DIR/table.md (default DIR: target/bench-vs-peers).
+The peers' virtual environment is made by the peer script on first use (mushroom-rl, hmmlearn).
+"""
+import argparse
+import datetime
+import glob
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# (optinf figure, peer figure regex, what is compared, how: "time" = peer time / optinf time,
+#  "rate" = optinf rate / peer rate, target speed-up from issue 8 or None)
+PAIRS = [
+    ("estep/K8/T100000", r"score_samples .*impl=scaling K=16 T=100000", "E-step, 8 options = 16-state HMM, T = 1e5", "time", 20),
+    ("estep/K20/T100000", r"score_samples .*impl=scaling K=40 T=100000", "E-step, 20 options = 40-state HMM, T = 1e5", "time", 40),
+    ("estep/K8/T100000", r"score_samples .*impl=log K=16 T=100000", "E-step vs hmmlearn's default (log) implementation, 16 states", "time", None),
+    ("lspi_fit/10000", r"mushroom LSPI\.fit N=10000 ", "LSPI fit, 10k transitions (100 states x 4 actions)", "time", 50),
+    ("lspi_fit/50000", r"mushroom LSPI\.fit N=50000 ", "LSPI fit, 50k transitions", "time", None),
+    ("lspi_fit/10000", r"reference: vectorised numpy tabular LSPI N=10000", "LSPI fit, 10k, vs vectorised numpy", "time", None),
+    ("grid_qlearning_steps", r"mushroom QLearning FiniteMDP grid10x10 p=0\.8", "tabular Q-learning env steps/s, 0.8-success grid", "rate", 500),
+    ("grid_qlearning_steps", r"plain python/numpy Q-learning loop", "Q-learning steps/s vs a plain Python loop", "rate", None),
+    ("reps_update/1000", r"mushroom REPS\._update N=1000 d=10 GaussianCholesky", "REPS update, 1000 samples, d = 10", "time", 10),
+    ("pendulum_episodes", r"numpy vectorised batch", "pendulum episodes/s (10 kHz) vs numpy batched", "rate", None),
+    ("pendulum_episodes", r"numpy scalar loop", "pendulum episodes/s vs numpy scalar loop", "rate", None),
+]
+
+
+def run_optinf(out, quick):
+    exe = os.path.join(ROOT, "target", "release", "optinf")
+    subprocess.run(["cargo", "build", "--release", "--workspace", "--quiet"], cwd=ROOT, check=True)
+    cmd = [exe, "bench", "--json"] + (["--quick"] if quick else [])
+    with open(os.path.join(out, "optinf.jsonl"), "w") as f:
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=f)
+
+
+def run_peers(out, peers_dir):
+    env = dict(os.environ, OUT_DIR=os.path.join(out, "peers"))
+    subprocess.run(["bash", os.path.join(peers_dir, "run_peers.sh"), "1"], check=True, env=env)
+
+
+def load_optinf(out):
+    figs = {}
+    for line in open(os.path.join(out, "optinf.jsonl")):
+        line = line.strip()
+        if line.startswith("{"):
+            v = json.loads(line)
+            figs[v["name"]] = v
+    return figs
+
+
+def load_peers(out):
+    figs = []
+    for log in sorted(glob.glob(os.path.join(out, "peers", "*", "*.log"))):
+        for line in open(log):
+            if line.startswith("JSON "):
+                figs.append(json.loads(line[5:]))
+    return figs
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--peers-dir", default=os.path.join(ROOT, "..", "shared", "bench"))
+    ap.add_argument("--out", default=os.path.join(ROOT, "target", "bench-vs-peers"))
+    ap.add_argument("--skip-peers", action="store_true", help="reuse the peer logs in --out")
+    ap.add_argument("--skip-optinf", action="store_true", help="reuse optinf.jsonl in --out")
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    if not a.skip_optinf:
+        run_optinf(a.out, a.quick)
+    if not a.skip_peers:
+        run_peers(a.out, a.peers_dir)
+    ours, peers = load_optinf(a.out), load_peers(a.out)
+    rows = []
+    for mine, pattern, what, how, target in PAIRS:
+        o = ours.get(mine)
+        p = next((f for f in peers if re.search(pattern, f["name"])), None)
+        if o is None or p is None:
+            rows.append(f"| {what} | {mine} | {'missing' if o is None else fmt(o, how)} | {'missing' if p is None else fmt(p, how)} | – | {target or ''} |")
+            continue
+        ratio = p["median_s"] / o["median_s"] if how == "time" else o["per_s_median"] / p["per_s_median"]
+        verdict = "" if target is None else (" ✓" if ratio >= target else " ✗")
+        rows.append(f"| {what} | {mine} | {fmt(o, how)} | {fmt(p, how)} | {ratio:,.1f}×{verdict} | {target or ''} |")
+    head = [
+        f"Measured {datetime.date.today()} on {platform.node()} ({os.cpu_count()} cores, {platform.processor() or platform.machine()}), "
+        f"optinf single-threaded, peers with BLAS on one thread; optinf {'--quick' if a.quick else 'full'} run.",
+        "",
+        "| figure | optinf figure | optinf | peer | speed-up | target |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    table = "\n".join(head + rows) + "\n"
+    open(os.path.join(a.out, "table.md"), "w").write(table)
+    print(table)
+
+
+def fmt(f, how):
+    if how == "rate" and "per_s_median" in f:
+        return f"{f['per_s_median']:,.0f} {f.get('unit', '')}/s"
+    return f"{f['median_s'] * 1e3:,.3f} ms"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
