@@ -108,3 +108,101 @@ fn pendulum_imitation_quick() {
     assert!(out.join("plots/policy.png").is_file());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+fn variants(summary: &Value) -> &Vec<Value> {
+    summary["variants"].as_array().unwrap()
+}
+
+/// A quick reinforcement experiment on the grid worlds: every variant of its sweep is present, and
+/// each learned to reach the goal (an untrained policy takes the full 500 steps; the quick runs
+/// end far below half of that) in at least 90 % of its evaluation episodes.
+fn grid_quick(spec: &str, tag: &str, expected_variants: usize) {
+    let (out, summary) = run_quick(spec, tag);
+    let vs = variants(&summary);
+    assert_eq!(vs.len(), expected_variants, "{summary}");
+    for v in vs {
+        let steps = v["final_steps_to_goal"]["mean"].as_f64().unwrap();
+        assert!(steps < 250.0, "{v}");
+        assert!(v["success_rate"]["mean"].as_f64().unwrap() >= 0.9, "{v}");
+        assert!(v["optimal_steps"].as_f64().unwrap() < steps, "{v}");
+    }
+    for f in [
+        "plots/steps_to_goal.png",
+        "plots/average_return.svg",
+        "metrics.jsonl",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Sect. 5.2.1, Fig. 5 (proposed side): 3 maps × 2 learners × {options, flat}.
+#[test]
+fn grid_worlds_quick() {
+    grid_quick("experiments/grid-worlds.json", "grid-worlds", 12);
+}
+
+/// Figs. 6 and 7 on the obstacle world: the four sweeps.
+#[test]
+fn obstacle_sweeps_quick() {
+    grid_quick("experiments/obstacles-options.json", "obst-options", 5);
+    grid_quick("experiments/obstacles-em-iterations.json", "obst-em", 4);
+    grid_quick(
+        "experiments/obstacles-termination-prior.json",
+        "obst-prior",
+        5,
+    );
+    grid_quick("experiments/obstacles-terminations.json", "obst-term", 2);
+}
+
+/// Fig. 5 a: every method of the comparison runs; the cut methods, which learn fastest in the
+/// first 200 episodes, are well below the 500-step cap by then; one plot per map.
+#[test]
+fn compare_grid_quick() {
+    let (out, summary) = run_quick("experiments/compare-grid.json", "compare");
+    let methods = summary["methods"].as_array().unwrap();
+    assert_eq!(methods.len(), 6, "{summary}");
+    for m in methods {
+        let at = m["at"].as_array().unwrap();
+        assert_eq!(at.len(), 3, "{m}");
+        let last = at[2][1]["mean"].as_f64().unwrap();
+        assert!(last.is_finite() && last > 0.0, "{m}");
+        let name = m["method"].as_str().unwrap();
+        if name == "Q-Cut" || name == "L-Cut" {
+            assert!(last < 250.0, "{m}");
+        }
+    }
+    assert!(out.join("plots/compare-map-two_rooms.png").is_file());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Sect. 5.2.2 with HiREPS, quick: the loop runs, every iteration reports a finite return and
+/// the KL it achieved, which never exceeds the bound ε = 0.5 by more than the solver tolerance.
+#[test]
+fn pendulum_rl_quick() {
+    let (out, summary) = run_quick("experiments/pendulum-rl.json", "pendulum-rl");
+    let vs = variants(&summary);
+    assert_eq!(vs.len(), 1, "{summary}");
+    let rate = vs[0]["success_rate"]["mean"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&rate));
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let mut iterations = 0;
+    for line in metrics.lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        if v["event"] != "rl_iteration" {
+            continue;
+        }
+        iterations += 1;
+        assert!(
+            v["training"]["average_return"]
+                .as_f64()
+                .unwrap()
+                .is_finite(),
+            "{v}"
+        );
+        let kl = v["diagnostics"]["kl"].as_f64().unwrap();
+        assert!((0.0..=0.5 + 1e-2).contains(&kl), "{v}");
+    }
+    assert_eq!(iterations, 10);
+    let _ = std::fs::remove_dir_all(&out);
+}
