@@ -408,6 +408,7 @@ impl Multinomial {
             converged,
             objective: Some(objective),
             kept_parameters: false,
+            notes: Vec::new(),
         }
     }
 }

@@ -119,6 +119,24 @@ pub struct FitReport {
     pub objective: Option<f64>,
     /// True when there was no data (zero mass) and the parameters were kept.
     pub kept_parameters: bool,
+    /// What the data could not support and how the fit handled it (the EM engine turns these
+    /// into [`EmWarning`](crate::em::EmWarning)s). Not carried across the plugin boundary.
+    pub notes: Vec<FitNote>,
+}
+
+/// Something a fit could not take from the data as it is and handled with a documented fallback.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FitNote {
+    /// `raised` of the `dims` variances (eigenvalues of the covariance) came out below the floor
+    /// `floor` and were raised to it.
+    VarianceAtFloor {
+        /// Variances raised.
+        raised: usize,
+        /// Action dimensions.
+        dims: usize,
+        /// The variance floor (min_std²).
+        floor: f64,
+    },
 }
 
 impl FitReport {
@@ -129,6 +147,7 @@ impl FitReport {
             converged: true,
             objective: None,
             kept_parameters: false,
+            notes: Vec::new(),
         }
     }
 
@@ -139,6 +158,7 @@ impl FitReport {
             converged: true,
             objective: None,
             kept_parameters: true,
+            notes: Vec::new(),
         }
     }
 }

@@ -27,7 +27,8 @@
 //! A responsibility p̃_io = 0 (λ = −∞) is a term of weight exactly 0: it is skipped, never
 //! evaluated as exp(−∞·0).
 //!
-//! Solving: L-BFGS ([`crate::optim`]) over (log η, v) with log η ∈ [log 1e-8, log 1e8], from v = 0
+//! Solving: on the standardised returns (r_i − r̄)/σ, σ = max(1, std_i r_i) (see [`standardized`]),
+//! L-BFGS ([`crate::optim`]) over (log η, v) with log η ∈ [log 1e-8, log 1e8], from v = 0
 //! and η₀ = max(1e-3, std_i(r_i) / √(2ε)) (exponential tilting of Gaussian advantages of std σ by
 //! 1/η gives KL ≈ σ²/(2η²)); stop when the gradient in (η, v) (and ξ) is below `tolerance` in the
 //! ∞-norm, or after `max_iterations`. HiREPS uses the active-set rule of §4.2: solve with ξ = 0; if
@@ -37,14 +38,48 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::optim::{LbfgsOptions, minimize};
 
-/// Lower bound of η.
+/// Lower bound of η, in units of [`return_scale`] (see [`standardized`]).
 pub const ETA_MIN: f64 = 1e-8;
-/// Upper bound of η.
+/// Upper bound of η, in units of [`return_scale`].
 pub const ETA_MAX: f64 = 1e8;
-/// Lower bound of ξ in the ξ-free solve (ξ = e^ζ never reaches 0).
+/// Lower bound of ξ in the ξ-free solve (ξ = e^ζ never reaches 0), in units of [`return_scale`].
 pub const XI_MIN: f64 = 1e-12;
-/// Upper bound of ξ.
+/// Upper bound of ξ, in units of [`return_scale`].
 pub const XI_MAX: f64 = 1e8;
+
+/// σ = max(1, std_i r_i), the unit in which the solvers measure the returns.
+pub fn return_scale(rewards: &[f64]) -> f64 {
+    let n = rewards.len().max(1) as f64;
+    let mean = rewards.iter().sum::<f64>() / n;
+    let var = rewards.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n;
+    let sd = var.sqrt();
+    if sd.is_finite() { sd.max(1.0) } else { 1.0 }
+}
+
+/// The standardised returns (r_i − r̄)/σ ([`return_scale`]), with r̄ and σ.
+///
+/// Both duals are invariant under these changes of the returns, which is why the solvers work on
+/// the standardised returns and map the solution back:
+///
+/// * **Shift.** Subtracting c from every return changes neither the weights, the KL nor the
+///   gradient (ℓ_i and the log-sum-exp L both move by c/η) and lowers g by exactly c. Without
+///   it, constant returns of 1e9 at η = 1e-8 give exponents ℓ ≈ 1e17 whose difference
+///   L − Σ ŵ δ/η in ∂g/∂η is lost to rounding (≈ 16 against ε = 0.5).
+/// * **Scale.** Dividing the returns by σ and multiplying λ_v by σ divides the optimal η, ξ, v
+///   and g − c by σ and leaves the weights, the KL and every gradient component unchanged (so
+///   `tolerance` means the same). Without it, returns of magnitude 1e9 need η ≈ 1e9 >
+///   [`ETA_MAX`]: η stuck at its bound gives a KL of 3.9 instead of ε = 0.5
+///   (`tests/stress.rs`). Returns with a standard deviation up to 1 are not rescaled.
+pub fn standardized(rewards: &[f64]) -> (Vec<f64>, f64, f64) {
+    let n = rewards.len().max(1) as f64;
+    let mean = rewards.iter().sum::<f64>() / n;
+    let sigma = return_scale(rewards);
+    (
+        rewards.iter().map(|r| (r - mean) / sigma).collect(),
+        mean,
+        sigma,
+    )
+}
 /// The entropy bound counts as violated at ξ = 0 when the cross-entropy exceeds κ by more than
 /// this (rounding of responsibilities that sum to 1 must not trigger a second solve).
 pub const KAPPA_SLACK: f64 = 1e-10;
@@ -92,7 +127,7 @@ fn bellman_errors(rewards: &[f64], dphi: &DMatrix<f64>, v: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// η₀ = max(1e-3, std(r) / √(2ε)) (ALGORITHMS §4.1).
+/// η₀ = max(1e-3, std(r) / √(2ε)) (ALGORITHMS §4.1), at most [`ETA_MAX`].
 pub fn initial_eta(rewards: &[f64], epsilon: f64) -> f64 {
     let n = rewards.len() as f64;
     let mean = rewards.iter().sum::<f64>() / n;
@@ -227,11 +262,18 @@ impl RepsProblem<'_> {
         }
     }
 
-    /// Minimises the dual.
+    /// Minimises the dual (on the [`standardized`] returns; the solution is mapped back).
     pub fn solve(&self, options: &DualOptions) -> Result<RepsSolution, String> {
         self.check()?;
+        let (rewards, shift, sigma) = standardized(self.rewards);
+        let standard = RepsProblem {
+            rewards: &rewards,
+            lambda_v: self.lambda_v * sigma,
+            ..*self
+        };
+        let p = &standard;
         let k = self.dphi.ncols();
-        let mut x0 = vec![initial_eta(self.rewards, self.epsilon).ln()];
+        let mut x0 = vec![initial_eta(&rewards, self.epsilon).ln()];
         x0.extend(std::iter::repeat_n(0.0, k));
         let mut lower = vec![ETA_MIN.ln()];
         lower.extend(std::iter::repeat_n(f64::NEG_INFINITY, k));
@@ -239,7 +281,7 @@ impl RepsProblem<'_> {
         upper.extend(std::iter::repeat_n(f64::INFINITY, k));
         let f = |x: &[f64]| {
             let eta = x[0].exp();
-            let d = self.dual(eta, &x[1..]);
+            let d = p.dual(eta, &x[1..]);
             let mut g = vec![d.d_eta * eta];
             g.extend(d.d_v.iter());
             (d.value, g)
@@ -261,7 +303,10 @@ impl RepsProblem<'_> {
                 memory: 10,
             },
         );
-        let mut sol = self.at(r.x[0].exp(), &r.x[1..]);
+        let mut sol = p.at(r.x[0].exp(), &r.x[1..]);
+        sol.eta *= sigma;
+        sol.v *= sigma;
+        sol.value = shift + sigma * sol.value;
         sol.iterations = r.iterations;
         sol.converged = r.converged;
         Ok(sol)
@@ -497,9 +542,27 @@ impl HiRepsProblem<'_> {
         }
     }
 
-    /// Minimises the dual with the active-set rule for ξ.
+    /// Minimises the dual with the active-set rule for ξ (on the [`standardized`] returns; the
+    /// solution is mapped back).
     pub fn solve(&self, options: &DualOptions) -> Result<HiRepsSolution, String> {
         self.check()?;
+        let (rewards, shift, sigma) = standardized(self.rewards);
+        let standard = HiRepsProblem {
+            rewards: &rewards,
+            lambda_v: self.lambda_v * sigma,
+            ..*self
+        };
+        let mut sol = standard.solve_standardized(options)?;
+        sol.eta *= sigma;
+        sol.xi *= sigma;
+        sol.v *= sigma;
+        sol.value = shift + sigma * sol.value;
+        Ok(sol)
+    }
+
+    fn solve_standardized(&self, options: &DualOptions) -> Result<HiRepsSolution, String> {
+        let (eta_min, eta_max) = (ETA_MIN, ETA_MAX);
+        let (xi_min, xi_max) = (XI_MIN, XI_MAX);
         let m = self.dphi.ncols();
         let lbfgs = LbfgsOptions {
             tolerance: options.tolerance,
@@ -509,9 +572,9 @@ impl HiRepsProblem<'_> {
         // Stage 1: ξ = 0, variables (log η, v).
         let mut x0 = vec![initial_eta(self.rewards, self.epsilon).ln()];
         x0.extend(std::iter::repeat_n(0.0, m));
-        let mut lower = vec![ETA_MIN.ln()];
+        let mut lower = vec![eta_min.ln()];
         lower.extend(std::iter::repeat_n(f64::NEG_INFINITY, m));
-        let mut upper = vec![ETA_MAX.ln()];
+        let mut upper = vec![eta_max.ln()];
         upper.extend(std::iter::repeat_n(f64::INFINITY, m));
         let r1 = minimize(
             |x: &[f64]| {
@@ -541,11 +604,11 @@ impl HiRepsProblem<'_> {
         }
         // Stage 2: ξ = e^ζ free, variables (log η, ζ, v), from the first solution with ξ₀ = η.
         let eta1 = r1.x[0].exp();
-        let mut x0 = vec![r1.x[0], eta1.clamp(XI_MIN, XI_MAX).ln()];
+        let mut x0 = vec![r1.x[0], eta1.clamp(xi_min, xi_max).ln()];
         x0.extend_from_slice(&r1.x[1..]);
-        let mut lower = vec![ETA_MIN.ln(), XI_MIN.ln()];
+        let mut lower = vec![eta_min.ln(), xi_min.ln()];
         lower.extend(std::iter::repeat_n(f64::NEG_INFINITY, m));
-        let mut upper = vec![ETA_MAX.ln(), XI_MAX.ln()];
+        let mut upper = vec![eta_max.ln(), xi_max.ln()];
         upper.extend(std::iter::repeat_n(f64::INFINITY, m));
         let r2 = minimize(
             |x: &[f64]| {

@@ -19,7 +19,7 @@
 //!
 //! **An infeasible κ.** Sharpening the responsibilities moves p(o|s,a) away from p̃, which the
 //! EM-form KL bound charges for; a κ far below H̄_old may be out of reach within ε. The dual is
-//! then unbounded in ξ: the solve ends with ξ at its bound ([`crate::dual::XI_MAX`]), the
+//! then unbounded in ξ: the solve ends with ξ at its bound ([`crate::dual::XI_MAX`] times [`crate::dual::return_scale`]), the
 //! cross-entropy above κ and `converged` = 0 in the diagnostics — raise κ (c_κ closer to 1) or ε.
 //!
 //! Spec: `{"type": "hireps", "value_features": "fourier", "epsilon": 0.5, "kappa_factor": 0.9,

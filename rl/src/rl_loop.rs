@@ -12,7 +12,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use optinf_framework::data::{Dataset, Trajectory};
-use optinf_framework::em::{Silent, run_em};
+use optinf_framework::em::{EmWarning, Silent, run_em};
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Result, SpecError};
 use optinf_framework::model::ModelParameters;
@@ -175,6 +175,9 @@ pub struct RlIteration {
     pub evaluation: Option<EpisodeStats>,
     /// Seconds since the loop started.
     pub seconds: f64,
+    /// What the weighted EM update could not support (e.g. RL weights that are all zero).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<EmWarning>,
 }
 
 /// Hooks into the RL loop.
@@ -412,6 +415,7 @@ pub fn run_rl_from(
             log_likelihood: outcome.log_likelihood(),
             evaluation,
             seconds: elapsed_before + start.elapsed().as_secs_f64(),
+            warnings: std::mem::take(&mut outcome.warnings),
         };
         observer.observe(&report)?;
         reports.push(report);

@@ -76,7 +76,12 @@ pub fn run(
         &mut observer,
     )?;
     let outcome = fitted.best;
-    model.set_fitted(json!({
+    if !quiet {
+        for w in &outcome.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    let mut summary = json!({
         "data": data_path.display().to_string(),
         "seed": seed,
         "init": spec.init,
@@ -86,7 +91,17 @@ pub fn run(
         "log_likelihood_history": outcome.history.iter().map(|r| r.log_likelihood).collect::<Vec<_>>(),
         "restart": fitted.restart,
         "restart_log_likelihoods": fitted.log_likelihoods,
-    }));
+    });
+    if !outcome.warnings.is_empty() {
+        summary["warnings"] = json!(
+            outcome
+                .warnings
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+        );
+    }
+    model.set_fitted(summary);
     model.save(out, overwrite(force))?;
     if !quiet {
         eprintln!(

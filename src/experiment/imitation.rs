@@ -237,7 +237,10 @@ pub fn run_job(
         &mut observer,
     )?;
     let outcome = fitted.best.clone();
-    model.set_fitted(json!({
+    for w in &outcome.warnings {
+        eprintln!("warning ({variant}, seed {seed}): {w}");
+    }
+    let mut summary = json!({
         "experiment": spec.name,
         "variant": variant,
         "seed": seed,
@@ -246,7 +249,17 @@ pub fn run_job(
         "log_likelihood": outcome.log_likelihood(),
         "restart": fitted.restart,
         "restart_log_likelihoods": fitted.log_likelihoods,
-    }));
+    });
+    if !outcome.warnings.is_empty() {
+        summary["warnings"] = json!(
+            outcome
+                .warnings
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+        );
+    }
+    model.set_fitted(summary);
     let (evaluation, rollouts) = evaluate(
         &model,
         env.as_mut(),

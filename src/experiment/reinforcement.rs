@@ -269,6 +269,19 @@ pub fn run_job_checkpointed(
         &mut |_: &RlIteration| Ok(()),
         &mut save,
     )?;
+    // Each kind of warning once per job, at the first iteration that raised it.
+    let mut warned: Vec<optinf_framework::em::EmWarning> = Vec::new();
+    for it in &iterations {
+        for w in &it.warnings {
+            if !warned.iter().any(|x| x.same_subject(w)) {
+                eprintln!(
+                    "warning ({variant}, seed {seed}, RL iteration {}): {w}",
+                    it.iteration
+                );
+                warned.push(w.clone());
+            }
+        }
+    }
     let (evaluation, rollouts) = evaluate(
         &model,
         env.as_mut(),

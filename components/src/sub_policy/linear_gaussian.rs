@@ -36,7 +36,7 @@ use std::f64::consts::PI;
 
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::component::{
-    ComponentContext, FitReport, Parametric, SampleWeights, SubPolicy,
+    ComponentContext, FitNote, FitReport, Parametric, SampleWeights, SubPolicy,
 };
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
@@ -285,31 +285,51 @@ impl LinearGaussian {
         }
     }
 
-    /// The floored covariance of the weighted residual scatter `s` (see the module docs).
-    fn floored(&self, mut s: DMatrix<f64>) -> DMatrix<f64> {
+    /// The floored covariance of the weighted residual scatter `s` (see the module docs) and the
+    /// number of variances (eigenvalues) that were raised to the floor.
+    ///
+    /// When every eigenvalue is below the floor (identical actions: zero residual scatter) the
+    /// result is exactly `min_std² I`, not V·min_std²·Vᵀ with the rounding of the eigenvectors,
+    /// so the documented floor is what the model holds and saves. A non-finite scatter (residuals beyond ~1e154 square to infinity) is a
+    /// typed numerical error rather than a NaN covariance.
+    fn floored(&self, mut s: DMatrix<f64>) -> Result<(DMatrix<f64>, usize)> {
+        if s.iter().any(|v| !v.is_finite()) {
+            return Err(Error::numerical(
+                PLACE,
+                "the residual scatter overflowed (actions or features beyond 1e150); scale the actions or the inputs",
+            ));
+        }
         let floor = self.min_std * self.min_std;
         let da = s.nrows();
         match self.covariance {
             CovarianceKind::Diagonal => {
+                let mut raised = 0;
                 for i in 0..da {
                     for j in 0..da {
                         if i != j {
                             s[(i, j)] = 0.0;
                         }
                     }
-                    s[(i, i)] = s[(i, i)].max(floor);
+                    if s[(i, i)] < floor {
+                        s[(i, i)] = floor;
+                        raised += 1;
+                    }
                 }
-                s
+                Ok((s, raised))
             }
             CovarianceKind::Full => {
                 let s = (&s + s.transpose()) * 0.5;
                 let eig = s.clone().symmetric_eigen();
-                if eig.eigenvalues.iter().all(|l| *l >= floor) {
-                    return s;
+                let raised = eig.eigenvalues.iter().filter(|l| **l < floor).count();
+                if raised == 0 {
+                    return Ok((s, 0));
+                }
+                if raised == da {
+                    return Ok((DMatrix::identity(da, da) * floor, raised));
                 }
                 let lam = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(floor)));
                 let m = &eig.eigenvectors * lam * eig.eigenvectors.transpose();
-                (&m + m.transpose()) * 0.5
+                Ok(((&m + m.transpose()) * 0.5, raised))
             }
         }
     }
@@ -470,18 +490,28 @@ impl SubPolicy for LinearGaussian {
             rw.row_mut(t).scale_mut(*wt);
         }
         let scatter = (r.transpose() * rw) / total;
-        let cov = self.floored(scatter);
+        let (cov, raised) = self.floored(scatter)?;
         let mut next = self.clone();
         next.weights = wt.transpose();
         next.set_cov(cov)?;
         *self = next;
         let lp = self.log_prob(phi, actions)?;
         let objective = lp.iter().zip(&w).map(|(l, w)| l * w).sum();
+        let notes = if raised > 0 {
+            vec![FitNote::VarianceAtFloor {
+                raised,
+                dims: self.cov.nrows(),
+                floor: self.min_std * self.min_std,
+            }]
+        } else {
+            Vec::new()
+        };
         Ok(FitReport {
             iterations: 0,
             converged: true,
             objective: Some(objective),
             kept_parameters: false,
+            notes,
         })
     }
 

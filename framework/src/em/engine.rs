@@ -12,6 +12,7 @@ use crate::data::Dataset;
 use crate::em::estep::{OptionStats, e_step};
 use crate::em::mstep::m_step;
 use crate::em::prepared::PreparedData;
+use crate::em::warning::{EmWarning, data_warnings, push_unique};
 use crate::error::Result;
 use crate::model::OptionModel;
 use crate::spec::EmSpec;
@@ -63,8 +64,12 @@ impl<F: FnMut(&IterationReport) -> Result<()>> EmObserver for F {
 pub struct EmOutcome {
     /// Every report, the initial one first.
     pub history: Vec<IterationReport>,
-    /// True when the tolerance stopped the loop (false when the iteration cap did).
+    /// True when the tolerance stopped the loop (false when the iteration cap did, or when all
+    /// RL weights were zero and the M-step was skipped).
     pub converged: bool,
+    /// What the data could not support, each kind once per option or node (see
+    /// [`EmWarning`]); empty for a clean fit.
+    pub warnings: Vec<EmWarning>,
 }
 
 impl EmOutcome {
@@ -166,6 +171,10 @@ pub fn run_em(
 }
 
 /// Runs EM on a prepared data set.
+///
+/// Warnings about the data (see [`data_warnings`]) and about each M-step are collected in
+/// [`EmOutcome::warnings`]. When the RL weights are all zero the M-step is skipped: the loop stops
+/// after the initial E-step with the parameters unchanged and an [`EmWarning::ZeroRlWeights`].
 pub fn run_em_prepared(
     model: &mut OptionModel,
     data: &PreparedData,
@@ -179,6 +188,10 @@ pub fn run_em_prepared(
     let mut kept = Vec::new();
     let mut converged = false;
     let mut iteration = 0;
+    let mut warnings = Vec::new();
+    for w in data_warnings(model, data, weights) {
+        push_unique(&mut warnings, w);
+    }
     loop {
         let estep = e_step(model, data)?;
         let stats = OptionStats::of(&estep.posteriors, model.options());
@@ -204,8 +217,18 @@ pub fn run_em_prepared(
             break;
         }
         let m = m_step(model, data, &estep.posteriors, weights, em)?;
+        for w in m.warnings {
+            push_unique(&mut warnings, w);
+        }
+        if m.skipped {
+            break;
+        }
         kept = m.kept_options;
         iteration += 1;
     }
-    Ok(EmOutcome { history, converged })
+    Ok(EmOutcome {
+        history,
+        converged,
+        warnings,
+    })
 }

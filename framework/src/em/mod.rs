@@ -11,6 +11,7 @@ pub mod mstep;
 pub mod prepared;
 pub mod tables;
 pub mod viterbi;
+pub mod warning;
 
 pub use engine::{
     EmObserver, EmOutcome, FitOutcome, IterationReport, Silent, fit, run_em, run_em_prepared,
@@ -22,3 +23,4 @@ pub use mstep::{MStepReport, m_step};
 pub use prepared::PreparedData;
 pub use tables::{OptionTables, TablesRef};
 pub use viterbi::{ViterbiPath, viterbi};
+pub use warning::{EmWarning, data_warnings};

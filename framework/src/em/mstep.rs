@@ -16,9 +16,11 @@
 
 use nalgebra::DMatrix;
 
-use crate::component::{FitReport, Parametric, SampleWeights};
+use crate::component::{FitNote, FitReport, Parametric, SampleWeights};
+use crate::data::Actions;
 use crate::em::forward_backward::Posterior;
 use crate::em::prepared::PreparedData;
+use crate::em::warning::EmWarning;
 use crate::error::{Error, Result};
 use crate::model::OptionModel;
 use crate::spec::EmSpec;
@@ -35,6 +37,23 @@ pub struct MStepReport {
     pub terminations: Vec<FitReport>,
     /// The sub-policy fits.
     pub sub_policies: Vec<FitReport>,
+    /// True when the RL weights were all zero and no component was fitted (every report then
+    /// says `kept_parameters`).
+    pub skipped: bool,
+    /// What the data could not support in this M-step.
+    pub warnings: Vec<EmWarning>,
+}
+
+/// True when every action in a row with positive weight equals the first such action.
+fn identical_actions(actions: &Actions, weights: &[f64]) -> bool {
+    let mut rows = weights.iter().enumerate().filter(|(_, w)| **w > 0.0);
+    let Some((first, _)) = rows.next() else {
+        return false;
+    };
+    match actions {
+        Actions::Continuous(m) => rows.all(|(t, _)| m.row(t) == m.row(first)),
+        Actions::Discrete(v) => rows.all(|(t, _)| v[t] == v[first]),
+    }
 }
 
 /// RL weights per stacked row: exp(log w − max log w), 1 without RL weights.
@@ -158,6 +177,19 @@ pub fn m_step(
             format!("{} RL weights for {n} steps", w.len()),
         ));
     }
+    // All RL weights zero (every log-weight −∞): every weighted fit would be 0/0. Skip the
+    // M-step and keep every parameter, saying so, rather than fitting on nothing.
+    if weights.is_some() && w.iter().all(|v| *v == 0.0) {
+        return Ok(MStepReport {
+            kept_options: Vec::new(),
+            activation: FitReport::kept(),
+            terminations: vec![FitReport::kept(); k],
+            sub_policies: vec![FitReport::kept(); k],
+            skipped: true,
+            warnings: vec![EmWarning::ZeroRlWeights { steps: n }],
+        });
+    }
+    let mut warnings = Vec::new();
 
     // Stacked posterior rows: marginal r_t(o), stay γ_t(o,0), switch γ_t(o,1).
     let mut marginal = vec![0.0; n * k];
@@ -195,6 +227,13 @@ pub fn m_step(
             mass += r;
         }
         if mass < em.min_option_mass || values.iter().all(|v| *v == 0.0) {
+            if mass < em.min_option_mass {
+                warnings.push(EmWarning::UnusedOption {
+                    option: o,
+                    mass,
+                    min_option_mass: em.min_option_mass,
+                });
+            }
             kept_options.push(o);
             sub_reports.push(FitReport::kept());
             continue;
@@ -204,6 +243,23 @@ pub fn m_step(
         let sw = SampleWeights::with_mass(&values, mass);
         let actions = data.actions();
         let report = damped(model.sub_policy_mut(o), alpha, |c| c.fit(phi, actions, sw))?;
+        for note in &report.notes {
+            match note {
+                FitNote::VarianceAtFloor {
+                    raised,
+                    dims,
+                    floor,
+                } => warnings.push(EmWarning::VarianceAtFloor {
+                    option: o,
+                    kind: model.sub_policies()[o].component.kind().to_string(),
+                    samples: values.iter().filter(|v| **v > 0.0).count(),
+                    identical_actions: identical_actions(actions, &values),
+                    raised: *raised,
+                    dims: *dims,
+                    floor: *floor,
+                }),
+            }
+        }
         sub_reports.push(report);
     }
 
@@ -275,5 +331,7 @@ pub fn m_step(
         activation,
         terminations: term_reports,
         sub_policies: sub_reports,
+        skipped: false,
+        warnings,
     })
 }

@@ -703,6 +703,7 @@ impl Foreign {
             converged: v["converged"].as_bool().unwrap_or(false),
             objective: v["objective"].as_f64(),
             kept_parameters: v["kept_parameters"].as_bool().unwrap_or(false),
+            notes: Vec::new(),
         })
     }
 }
