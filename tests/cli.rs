@@ -115,43 +115,8 @@ fn fit_then_score_as_in_the_readme() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn bad_input_gives_a_one_line_error_and_a_non_zero_exit() {
-    let dir = scratch("bad");
-    let bad = dir.join("bad.json");
-    std::fs::write(
-        &bad,
-        "{\"format\": \"optinf-demonstrations\", \"version\": 1,",
-    )
-    .unwrap();
-    let out = optinf()
-        .args(["fit", "--spec"])
-        .arg(example("tabular-spec.json"))
-        .arg("--data")
-        .arg(&bad)
-        .arg("--out")
-        .arg(dir.join("m.json"))
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.lines().count(), 1, "{err}");
-    assert!(
-        err.starts_with("error: ") && err.contains("bad.json") && err.contains("line 1"),
-        "{err}"
-    );
-    assert!(!dir.join("m.json").exists());
-    let missing = optinf()
-        .args(["score", "--model"])
-        .arg(dir.join("nope.json"))
-        .arg("--data")
-        .arg(example("tabular-demos.json"))
-        .output()
-        .unwrap();
-    assert!(!missing.status.success());
-    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.json"));
-    let _ = std::fs::remove_dir_all(&dir);
-}
+// Bad input on the command line (a one-line error and a non-zero exit) is catalogued in
+// tests/bad_input.rs.
 
 #[test]
 fn list_shows_kinds_with_their_origin() {

@@ -521,8 +521,16 @@ impl Dataset {
         Dataset::from_json_str(&text, &path.display().to_string())
     }
 
-    /// Parses the demonstrations format; `place` names the source in errors.
+    /// Parses the demonstrations format; `place` names the source in errors (a [`DataError`]
+    /// comes placed in it, see [`Error::within`]).
     pub fn from_json_str(text: &str, place: &str) -> Result<Self> {
+        Dataset::parse_json(text, place).map_err(|e| match e {
+            Error::Data(_) => e.within(place),
+            other => other,
+        })
+    }
+
+    fn parse_json(text: &str, place: &str) -> Result<Self> {
         let raw: RawDataset = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
         if raw.format != DEMONSTRATIONS_FORMAT {
             return Err(Error::Json {

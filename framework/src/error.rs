@@ -29,7 +29,7 @@ pub enum Error {
         path: PathBuf,
     },
     /// Text that is not valid JSON, or JSON of the wrong shape for a file format.
-    #[error("{place}: line {line}, column {column}: {message}")]
+    #[error("{place}: {}{message}", position(*line, *column))]
     Json {
         /// The file or the part of a spec being read.
         place: String,
@@ -77,6 +77,16 @@ pub enum Error {
         /// What went wrong.
         message: String,
     },
+    /// An error in a named input: the file (or run folder, or sweep variant) it came from, then
+    /// the error itself. [`Error::root`] looks through it.
+    #[error("{place}: {source}")]
+    In {
+        /// The file or input, e.g. `spec.json`.
+        place: String,
+        /// The error found in it.
+        #[source]
+        source: Box<Error>,
+    },
 }
 
 impl Error {
@@ -104,6 +114,28 @@ impl Error {
         }
     }
 
+    /// The error placed in the input `place` (a file, usually), so that a message names where to
+    /// look. An error whose message already starts with `place` is kept as it is, and so is
+    /// [`Error::Interrupted`] (which is not a fault of any input).
+    pub fn within(self, place: impl std::fmt::Display) -> Self {
+        let place = place.to_string();
+        if matches!(self, Error::Interrupted { .. }) || self.to_string().starts_with(&place) {
+            return self;
+        }
+        Error::In {
+            place,
+            source: Box::new(self),
+        }
+    }
+
+    /// The error itself, looking through the places [`Error::within`] added.
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::In { source, .. } => source.root(),
+            other => other,
+        }
+    }
+
     /// A JSON error from serde_json, placed in `place`.
     pub fn json(place: impl Into<String>, err: &serde_json::Error) -> Self {
         Error::Json {
@@ -112,6 +144,15 @@ impl Error {
             column: err.column(),
             message: strip_position(&err.to_string()),
         }
+    }
+}
+
+/// `line L, column C: `, or nothing when the position is unknown (0).
+fn position(line: usize, column: usize) -> String {
+    if line == 0 {
+        String::new()
+    } else {
+        format!("line {line}, column {column}: ")
     }
 }
 
@@ -311,8 +352,10 @@ impl SpecError {
 #[non_exhaustive]
 pub enum RegistryError {
     /// No factory for this kind.
-    #[error("unknown {family} kind `{kind}`; known kinds: {}", if known.is_empty() { "(none registered)".to_string() } else { known.join(", ") })]
+    #[error("{}unknown {family} kind `{kind}`; known kinds: {}", if place.is_empty() { String::new() } else { format!("{place}: ") }, if known.is_empty() { "(none registered)".to_string() } else { known.join(", ") })]
     UnknownKind {
+        /// Where the kind is named, e.g. `termination[0]` (empty when not known).
+        place: String,
         /// `activation`, `termination`, `sub_policy`, `feature map`, `environment` or `weighter`.
         family: &'static str,
         /// The kind asked for.

@@ -109,7 +109,7 @@ fn check_space_agreement(
         (None, Some(g)) => Ok(g.clone()),
         (None, None) => Err(SpecError::invalid(
             format!("{name}_space"),
-            "unknown: give it in the spec or build the model against data or an environment",
+            "unknown: give it in the spec (a model saved by `optinf fit` has it), or build the model against data or an environment",
         )
         .into()),
     }
@@ -277,6 +277,12 @@ impl OptionModel {
     /// Parses a spec (or a saved model) from JSON text; `place` names the source in errors.
     pub fn parse_spec(text: &str, place: &str) -> Result<ModelSpec> {
         let value: Value = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+        OptionModel::spec_from_value(value, place)
+    }
+
+    /// Reads a spec (or a saved model) from a JSON value; `place` names the source in errors,
+    /// which name the field.
+    pub fn spec_from_value(value: Value, place: &str) -> Result<ModelSpec> {
         serde_path_to_error::deserialize::<_, ModelSpec>(value).map_err(|e| {
             let path = e.path().to_string();
             Error::Json {
@@ -300,8 +306,9 @@ impl OptionModel {
 
     /// Loads a saved model (or builds a spec that carries its spaces).
     pub fn load(path: impl AsRef<Path>, registry: &Registry) -> Result<Self> {
+        let path = path.as_ref();
         let spec = OptionModel::read_spec(path)?;
-        OptionModel::build(&spec, registry, None, None)
+        OptionModel::build(&spec, registry, None, None).map_err(|e| e.within(path.display()))
     }
 
     /// The model as a saved-model spec: spaces, feature graph and every component with its

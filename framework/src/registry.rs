@@ -194,6 +194,7 @@ impl<F: Clone> Family<F> {
         self.entries
             .get(kind)
             .ok_or_else(|| RegistryError::UnknownKind {
+                place: String::new(),
                 family: self.name,
                 kind: kind.to_string(),
                 known: self.known(),
@@ -279,8 +280,21 @@ macro_rules! build_fn {
     ($fn_name:ident, $family:ident, $trait_obj:ty, $ctx:ty) => {
         /// Builds an object of `kind` from its parameters.
         pub fn $fn_name(&self, kind: &str, params: &Value, ctx: &$ctx) -> Result<$trait_obj> {
-            let entry = self.$family.get(kind)?;
             let place = ctx.place.clone();
+            let entry = self.$family.get(kind).map_err(|e| match e {
+                RegistryError::UnknownKind {
+                    family,
+                    kind,
+                    known,
+                    ..
+                } => RegistryError::UnknownKind {
+                    place: place.clone(),
+                    family,
+                    kind,
+                    known,
+                },
+                other => other,
+            })?;
             (entry.factory)(&Params::new(kind, &place, params), ctx)
         }
     };

@@ -232,7 +232,10 @@ impl TryFrom<RawSpace> for Space {
                     .collect(),
             },
         };
-        space.validate("the").map_err(|e| e.to_string())?;
+        space.validate("the").map_err(|e| match e {
+            DataError::InvalidSpace { message, .. } => format!("invalid space: {message}"),
+            other => other.to_string(),
+        })?;
         Ok(space)
     }
 }

@@ -58,7 +58,8 @@ pub fn run(args: &DemosArgs, plugins: &[std::path::PathBuf]) -> Result<(), Error
             place: "--env".into(),
         },
     )?;
-    let mut demo = optinf_envs::demonstrator(env_kind, &env_params, &settings)?;
+    let mut demo = optinf_envs::demonstrator(env_kind, &env_params, &settings)
+        .map_err(|e| e.within("--settings"))?;
     let data = optinf_envs::record(env.as_mut(), demo.as_mut(), episodes, seed)?;
     data.write(out, overwrite(force))?;
     let mean: f64 = data

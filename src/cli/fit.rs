@@ -30,7 +30,8 @@ pub fn run(
     all.extend(optinf::resolve_plugins(spec_path, &spec.plugins));
     let registry = optinf::registry_with_plugins(&all)?;
     let data = Dataset::read(data_path)?;
-    let mut model = OptionModel::for_data(&spec, &registry, &data)?;
+    let mut model = OptionModel::for_data(&spec, &registry, &data)
+        .map_err(|e| e.within(spec_path.display()))?;
     let seed = seed.unwrap_or(spec.seed);
     if !quiet {
         eprintln!(
@@ -74,7 +75,8 @@ pub fn run(
         seed,
         &spec.em,
         &mut observer,
-    )?;
+    )
+    .map_err(|e| e.within(data_path.display()))?;
     let outcome = fitted.best;
     model.set_fitted(json!({
         "data": data_path.display().to_string(),

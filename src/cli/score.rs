@@ -39,10 +39,12 @@ pub fn run(
     let mut all = plugins.to_vec();
     all.extend(optinf::resolve_plugins(model_path, &spec.plugins));
     let registry = optinf::registry_with_plugins(&all)?;
-    let model = OptionModel::build(&spec, &registry, None, None)?;
+    let model = OptionModel::build(&spec, &registry, None, None)
+        .map_err(|e| e.within(model_path.display()))?;
     let data = Dataset::read(data_path)?;
-    let prepared = PreparedData::new(&model, &data)?;
-    let e = e_step(&model, &prepared)?;
+    let in_data = |e: Error| e.within(data_path.display());
+    let prepared = PreparedData::new(&model, &data).map_err(in_data)?;
+    let e = e_step(&model, &prepared).map_err(in_data)?;
     println!("trajectory  steps  log-likelihood");
     for (i, (p, t)) in e.posteriors.iter().zip(data.trajectories()).enumerate() {
         println!("{i:>10}  {:>5}  {:>14.4}", t.len(), p.log_likelihood());
@@ -54,7 +56,7 @@ pub fn run(
         e.log_likelihood
     );
     if segment {
-        let paths = most_likely_paths(&model, &prepared)?;
+        let paths = most_likely_paths(&model, &prepared).map_err(in_data)?;
         println!("most likely option paths (Viterbi):");
         for (i, p) in paths.iter().enumerate() {
             println!("{i:>10}: {}", runs(&p.options));

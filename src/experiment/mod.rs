@@ -95,7 +95,7 @@ fn parse_spec(value: &Value, place: &str) -> Result<ExperimentSpec> {
             message: e.into_inner().to_string(),
         }
     })?;
-    spec.validate()?;
+    spec.validate().map_err(|e| e.within(place))?;
     Ok(spec)
 }
 
@@ -151,19 +151,17 @@ fn check_variants(
             continue;
         }
         let env = imitation::build_environment(registry, &v.environment)?;
-        let model_spec: optinf_framework::ModelSpec = serde_json::from_value(v.model.clone())
-            .map_err(|e| Error::Json {
-                place: format!("variant {name}: model"),
-                line: 0,
-                column: 0,
-                message: e.to_string(),
-            })?;
+        let model_spec = optinf_framework::OptionModel::spec_from_value(
+            v.model.clone(),
+            &format!("variant {name}: model"),
+        )?;
         optinf_framework::OptionModel::build(
             &model_spec,
             registry,
             Some(&env.observation_space()),
             Some(&env.action_space()),
-        )?;
+        )
+        .map_err(|e| e.within(format!("variant {name}: model")))?;
     }
     Ok(())
 }
@@ -197,9 +195,10 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
         .collect();
     let registry = crate::registry_with_plugins(&plugins)?;
     value["plugins"] = json!(plugins);
-    let variants = variants(&spec, &value)?;
+    let in_spec = |e: Error| e.within(path.display());
+    let variants = variants(&spec, &value).map_err(in_spec)?;
     // Check every variant's model and environment before any work starts.
-    check_variants(&registry, &variants)?;
+    check_variants(&registry, &variants).map_err(in_spec)?;
     let folder = if options.resume {
         let out = options.out.as_ref().ok_or_else(|| {
             Error::input("--resume", "name the run folder to resume with --out DIR")

@@ -94,13 +94,31 @@ fn default_seeds() -> Seeds {
 }
 
 /// The seeds of an experiment.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize)]
 #[serde(untagged)]
 pub enum Seeds {
     /// Seeds `0..n`.
     Count(u64),
     /// These seeds.
     List(Vec<u64>),
+}
+
+// By hand rather than `untagged`, whose error ("did not match any variant") says nothing of the
+// fix.
+impl<'de> Deserialize<'de> for Seeds {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let v = Value::deserialize(d)?;
+        let list: Option<Vec<u64>> = v
+            .as_array()
+            .and_then(|a| a.iter().map(Value::as_u64).collect());
+        match (v.as_u64(), list) {
+            (Some(n), _) => Ok(Seeds::Count(n)),
+            (None, Some(l)) => Ok(Seeds::List(l)),
+            _ => Err(serde::de::Error::custom(format!(
+                "{v} is neither a number of seeds nor a list of seeds; give a whole number n ≥ 1 (seeds 0..n) or a list of whole numbers ≥ 0, e.g. [0, 7, 42]"
+            ))),
+        }
+    }
 }
 
 impl Seeds {
@@ -171,13 +189,27 @@ impl Sweep {
 }
 
 /// One sweep, or several whose variants are all combinations.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize)]
 #[serde(untagged)]
 pub enum Sweeps {
     /// One sweep.
     One(Sweep),
     /// Several sweeps (their cartesian product).
     Many(Vec<Sweep>),
+}
+
+// By hand rather than `untagged`, so that the error of a malformed sweep (a misspelt field, a
+// missing `values`) comes through instead of "did not match any variant".
+impl<'de> Deserialize<'de> for Sweeps {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let v = Value::deserialize(d)?;
+        if v.is_array() {
+            serde_json::from_value(v).map(Sweeps::Many)
+        } else {
+            serde_json::from_value(v).map(Sweeps::One)
+        }
+        .map_err(serde::de::Error::custom)
+    }
 }
 
 impl Sweeps {

@@ -6,8 +6,10 @@
 
 #![allow(unsafe_code)]
 
+use std::cell::{Cell, RefCell};
 use std::ffi::c_void;
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::Once;
 
 use nalgebra::DMatrix;
 use serde_json::{Value, json};
@@ -56,10 +58,51 @@ fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
+thread_local! {
+    /// True while this thread runs plugin code under [`caught`].
+    static CATCHING: Cell<bool> = const { Cell::new(false) };
+    /// Where the last caught panic happened.
+    static PANIC_AT: RefCell<Option<String>> = const { RefCell::new(None) };
+}
+
+/// Runs `f`, catching a panic. A caught panic is reported to the host as an error (with its
+/// message and place), so the panic hook does not also print it: that printout would be a
+/// second, multi-line report of the same failure on the host's stderr. Panics outside `caught`
+/// go to the hook that was installed before.
+fn caught<R>(f: impl FnOnce() -> R) -> std::thread::Result<R> {
+    static QUIET: Once = Once::new();
+    QUIET.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if CATCHING.with(Cell::get) {
+                let at = info
+                    .location()
+                    .map(|l| format!("{}:{}", l.file(), l.line()));
+                PANIC_AT.with(|p| *p.borrow_mut() = at);
+            } else {
+                previous(info);
+            }
+        }));
+    });
+    let was = CATCHING.with(|c| c.replace(true));
+    let result = catch_unwind(AssertUnwindSafe(f));
+    CATCHING.with(|c| c.set(was));
+    result
+}
+
+/// The message of a caught panic, with where it happened when known.
+fn caught_message(payload: &(dyn std::any::Any + Send)) -> String {
+    let message = panic_message(payload);
+    match PANIC_AT.with(|p| p.borrow_mut().take()) {
+        Some(at) => format!("{message} (at {at})"),
+        None => message,
+    }
+}
+
 /// Runs `f`, turning an error into [`abi::STATUS_ERROR`] and a panic into [`abi::STATUS_PANIC`],
 /// with the message in `out`.
 fn guard(out: *mut Output, f: impl FnOnce() -> std::result::Result<(), String>) -> u32 {
-    match catch_unwind(AssertUnwindSafe(f)) {
+    match caught(f) {
         Ok(Ok(())) => abi::STATUS_OK,
         Ok(Err(msg)) => {
             if !out.is_null() {
@@ -71,7 +114,7 @@ fn guard(out: *mut Output, f: impl FnOnce() -> std::result::Result<(), String>) 
         Err(payload) => {
             if !out.is_null() {
                 // SAFETY: as above.
-                put_text(unsafe { &mut *out }, panic_message(payload.as_ref()));
+                put_text(unsafe { &mut *out }, caught_message(payload.as_ref()));
             }
             abi::STATUS_PANIC
         }
@@ -515,10 +558,10 @@ unsafe extern "C" fn destroy(handle: *mut c_void) {
     if handle.is_null() {
         return;
     }
-    let _ = catch_unwind(AssertUnwindSafe(|| {
+    let _ = caught(|| {
         // SAFETY: `handle` came from `create` and is destroyed once.
         drop(unsafe { Box::from_raw(handle as *mut Object) });
-    }));
+    });
 }
 
 unsafe extern "C" fn call(handle: *mut c_void, m: u32, args: *const Args, out: *mut Output) -> u32 {
@@ -542,14 +585,14 @@ unsafe extern "C" fn call(handle: *mut c_void, m: u32, args: *const Args, out: *
 
 unsafe extern "C" fn free(out: *mut Output) {
     // SAFETY: `out` was filled by this plugin.
-    let _ = catch_unwind(AssertUnwindSafe(|| unsafe { release(out) }));
+    let _ = caught(|| unsafe { release(out) });
 }
 
 /// Builds the plugin's entry table from its declaration (called once by the code that
 /// [`export_plugin!`](crate::export_plugin) generates). Returns null if the declaration panics
 /// or names its kinds badly; the host then refuses the plugin with a message.
 pub fn entry(declare: fn() -> PluginDeclaration) -> *const PluginApi {
-    let built = catch_unwind(|| {
+    let built = caught(|| {
         let declaration = declare();
         let description = declaration.describe().to_string();
         GuestCtx {
