@@ -463,7 +463,135 @@ fn lib_cases() -> Vec<LibCase> {
             expect: |e| matches!(e, Error::Spec(SpecError::Invalid { .. })),
             contains: &["features.state", "raw observation"],
         },
-        // --- widths and spaces ---
+        LibCase {
+            name: "feature map: periodic dimension outside its node",
+            run: || {
+                let mut s = continuous();
+                s["features"] = json!({"f": {"type": "periodic", "dims": [5]}});
+                s["activation"]["features"] = json!("f");
+                build(s, Space::unbounded(2), Space::unbounded(1))
+            },
+            expect: |e| matches!(e, Error::Spec(SpecError::InvalidParams { .. })),
+            contains: &["features.f", "`dims` lists 5", "dimensions 0..2"],
+        },
+        LibCase {
+            name: "feature graph: an empty input list",
+            run: || {
+                let mut s = continuous();
+                s["features"] = json!({"f": {"type": "concat", "input": []}});
+                s["activation"]["features"] = json!("f");
+                build(s, Space::unbounded(2), Space::unbounded(1))
+            },
+            expect: |e| matches!(e, Error::Spec(SpecError::Invalid { .. })),
+            contains: &["features.f", "non-empty list"],
+        },
+        LibCase {
+            name: "feature map: polynomial on an unbounded state",
+            run: || {
+                let mut s = continuous();
+                s["features"] = json!({"f": {"type": "polynomial", "degree": 0}});
+                s["activation"]["features"] = json!("f");
+                build(s, Space::unbounded(2), Space::unbounded(1))
+            },
+            expect: |e| matches!(e, Error::Spec(_)),
+            contains: &["features.f", "unbounded", "\"scale\""],
+        },
+        LibCase {
+            name: "feature map: polynomial of a huge degree",
+            run: || {
+                let mut s = continuous();
+                s["features"] = json!({"f": {"type": "polynomial", "degree": 1000000}});
+                s["activation"]["features"] = json!("f");
+                build(s, Space::unbounded(8), Space::unbounded(1))
+            },
+            expect: |e| matches!(e, Error::Spec(SpecError::InvalidParams { .. })),
+            contains: &["features.f", "degree 1000000", "lower the degree"],
+        },
+        LibCase {
+            name: "feature map: Fourier basis of a huge order",
+            run: || {
+                let mut s = continuous();
+                s["features"] = json!({"f": {"type": "fourier", "order": 1000}});
+                s["activation"]["features"] = json!("f");
+                build(
+                    s,
+                    Space::boxed(vec![0.0; 8], vec![1.0; 8]),
+                    Space::unbounded(1),
+                )
+            },
+            expect: |e| matches!(e, Error::Spec(SpecError::InvalidParams { .. })),
+            contains: &["features.f", "order 1000", "lower the order"],
+        },
+        LibCase {
+            name: "a table too large to allocate (was an abort)",
+            run: || build(base(), Space::discrete(1usize << 40), Space::discrete(2)),
+            expect: |e| matches!(e, Error::Spec(SpecError::Invalid { .. })),
+            contains: &["activation", "too large", "fourier"],
+        },
+        LibCase {
+            name: "parameters: probability row of the wrong length",
+            run: || build_discrete(with(base(), "/sub_policy/probs", json!([0.5, 0.2, 0.3]))),
+            expect: |e| matches!(e, Error::Spec(SpecError::InvalidParams { .. })),
+            contains: &["sub_policy[0]", "`probs` row 0 has 3 entries, expected 2"],
+        },
+        LibCase {
+            name: "parameters: a negative probability",
+            run: || build_discrete(with(base(), "/sub_policy/probs", json!([1.5, -0.5]))),
+            expect: |e| matches!(e, Error::Spec(SpecError::InvalidParams { .. })),
+            contains: &["sub_policy[0]", "not a probability"],
+        },
+        LibCase {
+            name: "space: Box with low and high of other lengths",
+            run: || {
+                demos(
+                    r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"box","low":[0, 0],"high":[1]},"action_space":{"type":"discrete","n":2},"trajectories":[]}"#,
+                )
+            },
+            expect: |e| matches!(e, Error::Json { line: 1, .. }),
+            contains: &["demos.json", "low has 2 entries but high has 1"],
+        },
+        LibCase {
+            name: "environment: negative time step",
+            run: || env("pendulum", json!({"dt": -0.1})).map(|_| ()),
+            expect: |e| matches!(e, Error::Spec(_)),
+            contains: &["environment", "`dt` is -0.1", "> 0"],
+        },
+        LibCase {
+            name: "environment: zero steps per episode",
+            run: || env("two_rooms", json!({"steps": 0})).map(|_| ()),
+            expect: |e| matches!(e, Error::Spec(_)),
+            contains: &["environment", "`steps` is 0", "at least 1"],
+        },
+        LibCase {
+            name: "weighter: discount outside [0, 1)",
+            run: || {
+                let ctx = WeighterContext {
+                    place: "weighter".into(),
+                    options: 2,
+                    observation_space: Space::discrete(3),
+                    action_space: Space::discrete(2),
+                };
+                registry()
+                    .build_weighter("lspi", &json!({"gamma": 1.5}), &ctx)
+                    .map(|_| ())
+            },
+            expect: |e| matches!(e, Error::Spec(_)),
+            contains: &["weighter", "gamma = 1.5", "[0, 1)"],
+        },
+        LibCase {
+            name: "data: final state of the wrong width",
+            run: || demos_b(r#"[{"states": [[0, 0]], "actions": [0], "final_state": [1]}]"#),
+            expect: |e| {
+                matches!(
+                    e,
+                    Error::Data(DataError::Ragged {
+                        field: "final_state",
+                        ..
+                    })
+                )
+            },
+            contains: &["demos.json", "final_state has 1 values, expected 2"],
+        },
         LibCase {
             name: "width mismatch: parameters of another width than the node",
             run: || {
@@ -877,6 +1005,12 @@ fn lib_cases() -> Vec<LibCase> {
             contains: &["options", "at least one"],
         },
         LibCase {
+            name: "too many options (was an abort)",
+            run: || build_discrete(with(base(), "/options", json!(1u64 << 40))),
+            expect: |e| matches!(e, Error::Spec(SpecError::Invalid { place, .. }) if place == "options"),
+            contains: &["options", "at most 65536"],
+        },
+        LibCase {
             name: "per-option list of the wrong length",
             run: || build_discrete(with(base(), "/termination", json!([{"type": "tabular"}]))),
             expect: |e| matches!(e, Error::Spec(SpecError::Invalid { .. })),
@@ -1244,13 +1378,14 @@ fn library_bad_input_catalogue() {
     let cases = lib_cases();
     let mut failures = Vec::new();
     for case in &cases {
+        let start = std::time::Instant::now();
         let outcome = catch_unwind(AssertUnwindSafe(case.run));
         let problem = match outcome {
             Err(_) => Some("panicked".to_string()),
             Ok(Ok(())) => Some("did not fail".to_string()),
             Ok(Err(e)) => {
                 let message = e.to_string();
-                println!("{} → {message}", case.name);
+                println!("{} → {message} [{:?}]", case.name, start.elapsed());
                 let mut problems = Vec::new();
                 if !(case.expect)(e.root()) {
                     problems.push(format!("unexpected variant {:?}", e.root()));
@@ -1973,6 +2108,7 @@ fn command_line_bad_input_catalogue() {
             std::fs::create_dir_all(p.parent().unwrap()).unwrap();
             std::fs::write(&p, expand(text)).unwrap();
         }
+        let start = std::time::Instant::now();
         let out = Command::new(env!("CARGO_BIN_EXE_optinf"))
             .current_dir(&dir)
             .env("RUST_BACKTRACE", "0")
@@ -1980,7 +2116,12 @@ fn command_line_bad_input_catalogue() {
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-        println!("{} → {}", case.name, stderr.trim_end());
+        println!(
+            "{} → {} [{:?}]",
+            case.name,
+            stderr.trim_end(),
+            start.elapsed()
+        );
         let mut problems = Vec::new();
         match out.status.code() {
             Some(0) => problems.push("exited 0".to_string()),

@@ -21,6 +21,24 @@ pub fn discrete_input(ctx: &ComponentContext, what: &str) -> Result<usize> {
     }
 }
 
+/// The most entries a component's table may hold (2^27 numbers, 1 GiB): a larger one cannot be
+/// what was meant, and allocating it would abort the program instead of reporting an error.
+pub const MAX_TABLE_ENTRIES: usize = 1 << 27;
+
+/// Refuses a table of `rows × cols` entries larger than [`MAX_TABLE_ENTRIES`], naming the place.
+pub fn check_table_size(place: &str, what: &str, rows: usize, cols: usize) -> Result<()> {
+    match rows.checked_mul(cols) {
+        Some(n) if n <= MAX_TABLE_ENTRIES => Ok(()),
+        _ => Err(SpecError::invalid(
+            place,
+            format!(
+                "a {what} of {rows} × {cols} entries is too large (at most {MAX_TABLE_ENTRIES}); check the space's size, or use features (e.g. `fourier`) with a softmax or linear component instead of a table"
+            ),
+        )
+        .into()),
+    }
+}
+
 /// The state index of every row of a one-column batch of `Discrete(n)` states.
 pub fn state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<Vec<usize>> {
     if phi.ncols() != 1 {

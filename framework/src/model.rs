@@ -17,6 +17,10 @@ use crate::registry::{Registry, split_kind};
 use crate::space::Space;
 use crate::spec::{EmSpec, InitSpec, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
 
+/// The most options a model may have: more cannot be what was meant, and building them would
+/// exhaust the memory instead of reporting an error.
+pub const MAX_OPTIONS: usize = 1 << 16;
+
 /// A component bound to the feature node it reads.
 #[derive(Debug)]
 pub struct Bound<C> {
@@ -128,6 +132,16 @@ impl OptionModel {
             return Err(
                 SpecError::invalid("options", "0 options: a model needs at least one").into(),
             );
+        }
+        if spec.options > MAX_OPTIONS {
+            return Err(SpecError::invalid(
+                "options",
+                format!(
+                    "{} options: at most {MAX_OPTIONS} are supported (the paper uses 2 to 8)",
+                    spec.options
+                ),
+            )
+            .into());
         }
         if let Some(f) = &spec.format {
             if f != MODEL_FORMAT {

@@ -16,7 +16,9 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_table, discrete_input, ln, set_table, state_indices};
+use crate::util::{
+    check_pseudo_count, check_table, check_table_size, discrete_input, ln, set_table, state_indices,
+};
 
 const PLACE: &str = "tabular activation";
 
@@ -59,6 +61,7 @@ impl TabularActivation {
         let s: Settings = params.parse()?;
         let n = discrete_input(ctx, "tabular activation")?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
+        check_table_size(&ctx.place, "tabular activation", n, ctx.options)?;
         let mut a = TabularActivation::uniform(n, ctx.options, s.pseudo_count);
         if let Some(p) = s.probs {
             check_table(&ctx.place, params.kind(), &p, n, ctx.options)?;

@@ -77,6 +77,7 @@ impl CategoricalSubPolicy {
             }
         };
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
+        crate::util::check_table_size(&ctx.place, "categorical sub-policy", 1, m)?;
         let mut c = CategoricalSubPolicy::uniform(m, ctx.input_space.dim(), s.pseudo_count);
         if let Some(p) = s.probs {
             let table = vec![p];

@@ -21,7 +21,9 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_table, discrete_input, ln, set_table, state_indices};
+use crate::util::{
+    check_pseudo_count, check_table, check_table_size, discrete_input, ln, set_table, state_indices,
+};
 
 const PLACE: &str = "tabular sub-policy";
 
@@ -77,6 +79,7 @@ impl TabularSubPolicy {
             }
         };
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
+        check_table_size(&ctx.place, "tabular sub-policy", n, m)?;
         let mut p = TabularSubPolicy::uniform(n, m, s.pseudo_count);
         if let Some(table) = s.probs {
             check_table(&ctx.place, params.kind(), &table, n, m)?;

@@ -81,6 +81,7 @@ impl TabularTermination {
                 s.init_prob
             )));
         }
+        crate::util::check_table_size(&ctx.place, "tabular termination", n, 1)?;
         let mut t = TabularTermination::constant(n, s.init_prob, s.pseudo_count);
         if let Some(p) = s.probs {
             if p.len() != n {
