@@ -2,7 +2,9 @@
 //! of, each a named case. A library case builds the thing and checks the typed [`Error`] variant
 //! and that the message names the place; a command-line case runs `optinf` and checks a non-zero
 //! exit (not a panic) with exactly one line on stderr, `error: ...`, naming the file and the fix.
-//! Each test runs its whole table and lists every failing case, not only the first.
+//! Each test runs its whole table and lists every failing case, not only the first; with
+//! `--nocapture` it prints every case with its message. `docs/troubleshooting.md` is drawn from
+//! these messages.
 //!
 //! Elsewhere, and not repeated here: the graph errors with a test-only feature map
 //! (`tests/spec_graph.rs`), broken components under the conformance kit
@@ -1378,14 +1380,13 @@ fn library_bad_input_catalogue() {
     let cases = lib_cases();
     let mut failures = Vec::new();
     for case in &cases {
-        let start = std::time::Instant::now();
         let outcome = catch_unwind(AssertUnwindSafe(case.run));
         let problem = match outcome {
             Err(_) => Some("panicked".to_string()),
             Ok(Ok(())) => Some("did not fail".to_string()),
             Ok(Err(e)) => {
                 let message = e.to_string();
-                println!("{} → {message} [{:?}]", case.name, start.elapsed());
+                println!("{} → {message}", case.name);
                 let mut problems = Vec::new();
                 if !(case.expect)(e.root()) {
                     problems.push(format!("unexpected variant {:?}", e.root()));
@@ -2108,7 +2109,6 @@ fn command_line_bad_input_catalogue() {
             std::fs::create_dir_all(p.parent().unwrap()).unwrap();
             std::fs::write(&p, expand(text)).unwrap();
         }
-        let start = std::time::Instant::now();
         let out = Command::new(env!("CARGO_BIN_EXE_optinf"))
             .current_dir(&dir)
             .env("RUST_BACKTRACE", "0")
@@ -2116,12 +2116,7 @@ fn command_line_bad_input_catalogue() {
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-        println!(
-            "{} → {} [{:?}]",
-            case.name,
-            stderr.trim_end(),
-            start.elapsed()
-        );
+        println!("{} → {}", case.name, stderr.trim_end());
         let mut problems = Vec::new();
         match out.status.code() {
             Some(0) => problems.push("exited 0".to_string()),
