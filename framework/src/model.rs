@@ -17,6 +17,10 @@ use crate::registry::{Registry, split_kind};
 use crate::space::Space;
 use crate::spec::{EmSpec, InitSpec, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
 
+/// The most options a model may have: more cannot be what was meant, and building them would
+/// exhaust the memory instead of reporting an error.
+pub const MAX_OPTIONS: usize = 1 << 16;
+
 /// A component bound to the feature node it reads.
 #[derive(Debug)]
 pub struct Bound<C> {
@@ -109,7 +113,7 @@ fn check_space_agreement(
         (None, Some(g)) => Ok(g.clone()),
         (None, None) => Err(SpecError::invalid(
             format!("{name}_space"),
-            "unknown: give it in the spec or build the model against data or an environment",
+            "unknown: give it in the spec (a model saved by `optinf fit` has it), or build the model against data or an environment",
         )
         .into()),
     }
@@ -128,6 +132,16 @@ impl OptionModel {
             return Err(
                 SpecError::invalid("options", "0 options: a model needs at least one").into(),
             );
+        }
+        if spec.options > MAX_OPTIONS {
+            return Err(SpecError::invalid(
+                "options",
+                format!(
+                    "{} options: at most {MAX_OPTIONS} are supported (the paper uses 2 to 8)",
+                    spec.options
+                ),
+            )
+            .into());
         }
         if let Some(f) = &spec.format {
             if f != MODEL_FORMAT {
@@ -277,6 +291,12 @@ impl OptionModel {
     /// Parses a spec (or a saved model) from JSON text; `place` names the source in errors.
     pub fn parse_spec(text: &str, place: &str) -> Result<ModelSpec> {
         let value: Value = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+        OptionModel::spec_from_value(value, place)
+    }
+
+    /// Reads a spec (or a saved model) from a JSON value; `place` names the source in errors,
+    /// which name the field.
+    pub fn spec_from_value(value: Value, place: &str) -> Result<ModelSpec> {
         serde_path_to_error::deserialize::<_, ModelSpec>(value).map_err(|e| {
             let path = e.path().to_string();
             Error::Json {
@@ -300,8 +320,9 @@ impl OptionModel {
 
     /// Loads a saved model (or builds a spec that carries its spaces).
     pub fn load(path: impl AsRef<Path>, registry: &Registry) -> Result<Self> {
+        let path = path.as_ref();
         let spec = OptionModel::read_spec(path)?;
-        OptionModel::build(&spec, registry, None, None)
+        OptionModel::build(&spec, registry, None, None).map_err(|e| e.within(path.display()))
     }
 
     /// The model as a saved-model spec: spaces, feature graph and every component with its
