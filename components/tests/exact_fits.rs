@@ -217,6 +217,83 @@ fn scaling_the_weights_at_a_fixed_mass_changes_no_bit_of_the_least_squares_fit()
     assert_eq!(a.parameters(), b.parameters());
 }
 
+#[test]
+fn shrinkage_is_a_ridge_relative_to_the_diagonal_of_the_normal_matrix() {
+    // (G + s diag(G)) Wᵀ = B with G = Σ w̃ φφᵀ: checked against the normal equations with the
+    // per-feature ridge written out, and on one-hot (orthogonal) features, where it divides every
+    // gain by exactly 1 + s whatever the feature's scale.
+    let c = wls_case(5);
+    let w = normalized(&c.w, c.mass);
+    let (n, d) = c.phi.shape();
+    for s in [0.0, 0.02, 0.5] {
+        let mut g = DMatrix::<f64>::zeros(d, d);
+        let mut b = DMatrix::<f64>::zeros(d, c.actions.ncols());
+        for t in 0..n {
+            for i in 0..d {
+                for j in 0..d {
+                    g[(i, j)] += w[t] * c.phi[(t, i)] * c.phi[(t, j)];
+                }
+                for j in 0..c.actions.ncols() {
+                    b[(i, j)] += w[t] * c.phi[(t, i)] * c.actions[(t, j)];
+                }
+            }
+        }
+        for i in 0..d {
+            g[(i, i)] *= 1.0 + s;
+        }
+        let w_ref = g.lu().solve(&b).unwrap().transpose();
+        let mut lg =
+            LinearGaussian::new(2, d, CovarianceKind::Full, 0.0, 1e-6, 1.0).with_shrinkage(s);
+        lg.fit(
+            &c.phi,
+            &Actions::Continuous(c.actions.clone()),
+            SampleWeights::with_mass(&c.w, c.mass),
+        )
+        .unwrap();
+        assert!(
+            max_abs_diff(lg.weights(), &w_ref) < 1e-10,
+            "shrinkage {s}: {} vs {w_ref}",
+            lg.weights()
+        );
+    }
+    // One-hot features of very different scales.
+    let mut rng = seeded(6, 0);
+    let scales = [1.0, 30.0, 0.01];
+    let phi = DMatrix::from_fn(90, 3, |t, j| if t % 3 == j { scales[j] } else { 0.0 });
+    let actions = DMatrix::from_fn(90, 1, |t, _| {
+        (t % 3) as f64 - 1.0 + uniform(&mut rng, -0.3, 0.3)
+    });
+    let weights: Vec<f64> = (0..90).map(|_| uniform(&mut rng, 0.1, 2.0)).collect();
+    let fit = |s: f64| {
+        let mut lg =
+            LinearGaussian::new(1, 3, CovarianceKind::Full, 0.0, 1e-6, 1.0).with_shrinkage(s);
+        lg.fit(
+            &phi,
+            &Actions::Continuous(actions.clone()),
+            SampleWeights::with_mass(&weights, 90.0),
+        )
+        .unwrap();
+        lg.weights().clone()
+    };
+    let (plain, shrunk) = (fit(0.0), fit(0.25));
+    for j in 0..3 {
+        let ratio = shrunk[(0, j)] / plain[(0, j)];
+        assert!(
+            (ratio - 1.0 / 1.25).abs() < 1e-12,
+            "feature {j}: ratio {ratio}"
+        );
+    }
+    // Stored in the spec only when set.
+    assert!(
+        fit_gaussian(&c, CovarianceKind::Full, 0.0, 1e-6)
+            .to_spec()
+            .get("shrinkage")
+            .is_none()
+    );
+    let lg = LinearGaussian::new(2, d, CovarianceKind::Full, 0.0, 1e-6, 1.0).with_shrinkage(0.05);
+    assert_eq!(lg.to_spec()["shrinkage"], 0.05);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Newton / IRLS.
 

@@ -35,7 +35,9 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::optim::{LbfgsOptions, minimize};
+use serde::{Deserialize, Serialize};
+
+use crate::optim::{LbfgsOptions, NewtonOptions, minimize, newton};
 
 /// Lower bound of η.
 pub const ETA_MIN: f64 = 1e-8;
@@ -62,13 +64,27 @@ pub struct DualValue {
     pub d_v: DVector<f64>,
 }
 
+/// The minimiser of a dual.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DualSolver {
+    /// Damped Newton over (η, [ξ,] v) with the exact Hessian ([`crate::optim::newton`]); the
+    /// default: it converges in a few dozen steps where L-BFGS stalls on ill-conditioned features.
+    #[default]
+    Newton,
+    /// L-BFGS over (log η, [log ξ,] v) ([`crate::optim::minimize`]).
+    Lbfgs,
+}
+
 /// Solver settings shared by REPS and HiREPS.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DualOptions {
     /// Stop when ‖(∂g/∂η, ∂g/∂ξ, ∂g/∂v)‖∞ < tolerance (projected at the bounds).
     pub tolerance: f64,
-    /// L-BFGS iteration cap (per solve).
+    /// Iteration cap (per solve).
     pub max_iterations: usize,
+    /// The minimiser.
+    pub solver: DualSolver,
 }
 
 impl Default for DualOptions {
@@ -76,20 +92,21 @@ impl Default for DualOptions {
         DualOptions {
             tolerance: 1e-6,
             max_iterations: 1000,
+            solver: DualSolver::Newton,
         }
     }
 }
 
 fn bellman_errors(rewards: &[f64], dphi: &DMatrix<f64>, v: &[f64]) -> Vec<f64> {
-    (0..rewards.len())
-        .map(|i| {
-            let mut d = rewards[i];
-            for (j, vj) in v.iter().enumerate() {
-                d += vj * dphi[(i, j)];
-            }
-            d
-        })
-        .collect()
+    // δ = r + Δφ v as one matrix–vector product.
+    let mut delta = DVector::from_column_slice(rewards);
+    delta.gemv(1.0, dphi, &DVector::from_column_slice(v), 1.0);
+    delta.data.into()
+}
+
+/// Σ_i w_i Δφ_i = Δφᵀ w.
+fn weighted_feature_sum(dphi: &DMatrix<f64>, w: &[f64]) -> DVector<f64> {
+    dphi.tr_mul(&DVector::from_column_slice(w))
 }
 
 /// η₀ = max(1e-3, std(r) / √(2ε)) (ALGORITHMS §4.1).
@@ -173,15 +190,9 @@ impl RepsProblem<'_> {
         let n = self.rewards.len() as f64;
         let (delta, ell, m, s) = self.exponents(eta, v);
         let l = m + (s / n).ln();
-        let mut wd = 0.0;
-        let mut d_v = DVector::zeros(v.len());
-        for i in 0..ell.len() {
-            let w = (ell[i] - m).exp() / s;
-            wd += w * delta[i];
-            for j in 0..v.len() {
-                d_v[j] += w * self.dphi[(i, j)];
-            }
-        }
+        let w: Vec<f64> = ell.iter().map(|l| (l - m).exp() / s).collect();
+        let wd: f64 = w.iter().zip(&delta).map(|(w, d)| w * d).sum();
+        let mut d_v = weighted_feature_sum(self.dphi, &w);
         let mut reg = 0.0;
         for j in 0..v.len() {
             d_v[j] += 2.0 * self.lambda_v * v[j];
@@ -231,6 +242,25 @@ impl RepsProblem<'_> {
     pub fn solve(&self, options: &DualOptions) -> Result<RepsSolution, String> {
         self.check()?;
         let k = self.dphi.ncols();
+        if options.solver == DualSolver::Newton {
+            // REPS is HiREPS with one option of responsibility 1 and ξ = 0.
+            let zero = DMatrix::zeros(self.rewards.len(), 1);
+            let hi = HiRepsProblem {
+                rewards: self.rewards,
+                dphi: self.dphi,
+                log_resp: &zero,
+                epsilon: self.epsilon,
+                kappa: 0.0,
+                lambda_v: self.lambda_v,
+            };
+            let mut x0 = vec![initial_eta(self.rewards, self.epsilon)];
+            x0.extend(std::iter::repeat_n(0.0, k));
+            let r = hi.newton_solve(&x0, false, options);
+            let mut sol = self.at(r.x[0], &r.x[1..]);
+            sol.iterations = r.iterations;
+            sol.converged = r.converged;
+            return Ok(sol);
+        }
         let mut x0 = vec![initial_eta(self.rewards, self.epsilon).ln()];
         x0.extend(std::iter::repeat_n(0.0, k));
         let mut lower = vec![ETA_MIN.ln()];
@@ -322,7 +352,6 @@ pub struct HiRepsSolution {
 
 /// ℓ_io and m; entries with λ = −∞ are −∞ (weight 0).
 struct HiExponents {
-    delta: Vec<f64>,
     ell: DMatrix<f64>,
     m: f64,
     s: f64,
@@ -386,34 +415,49 @@ impl HiRepsProblem<'_> {
                 }
             }
         }
-        HiExponents { delta, ell, m, s }
+        HiExponents { ell, m, s }
     }
 
-    /// g(η, ξ, v) and its gradient.
+    /// g(η, ξ, v) and its gradient (one exponential per term, no intermediate matrices).
     pub fn dual(&self, eta: f64, xi: f64, v: &[f64]) -> DualValue {
-        let n = self.rewards.len() as f64;
+        let n_s = self.rewards.len();
+        let n = n_s as f64;
         let k = self.log_resp.ncols();
-        let e = self.exponents(eta, xi, v);
-        let l = e.m + (e.s / n).ln();
-        let mut wd = 0.0;
-        let mut wl = 0.0;
-        let mut d_v = DVector::zeros(v.len());
-        for i in 0..e.delta.len() {
-            let mut wi = 0.0;
-            for o in 0..k {
-                let lo = e.ell[(i, o)];
-                if lo > f64::NEG_INFINITY {
-                    let w = (lo - e.m).exp() / e.s;
-                    let lam = self.log_resp[(i, o)];
-                    wd += w * (e.delta[i] + xi * lam);
-                    wl += w * lam;
-                    wi += w;
-                }
+        let delta = bellman_errors(self.rewards, self.dphi, v);
+        let power = 1.0 + xi / eta;
+        let ell = |i: usize, o: usize| {
+            let lam = self.log_resp[(i, o)];
+            if lam == f64::NEG_INFINITY {
+                f64::NEG_INFINITY
+            } else {
+                delta[i] / eta + power * lam
             }
-            for j in 0..v.len() {
-                d_v[j] += wi * self.dphi[(i, j)];
+        };
+        let mut m = f64::NEG_INFINITY;
+        for o in 0..k {
+            for i in 0..n_s {
+                m = m.max(ell(i, o));
             }
         }
+        // Unnormalised sums; divided by s = Σ exp(ℓ − m) at the end.
+        let (mut s, mut wd, mut wl) = (0.0, 0.0, 0.0);
+        let mut wi = vec![0.0; n_s];
+        for o in 0..k {
+            for i in 0..n_s {
+                let lam = self.log_resp[(i, o)];
+                if lam == f64::NEG_INFINITY {
+                    continue;
+                }
+                let e = (delta[i] / eta + power * lam - m).exp();
+                s += e;
+                wd += e * (delta[i] + xi * lam);
+                wl += e * lam;
+                wi[i] += e;
+            }
+        }
+        let l = m + (s / n).ln();
+        let (wd, wl) = (wd / s, wl / s);
+        let mut d_v = weighted_feature_sum(self.dphi, &wi) / s;
         let mut reg = 0.0;
         for j in 0..v.len() {
             d_v[j] += 2.0 * self.lambda_v * v[j];
@@ -470,14 +514,7 @@ impl HiRepsProblem<'_> {
             h_mean += h / n;
             h_weighted += wi * h;
         }
-        let feature_residual = (0..self.dphi.ncols())
-            .map(|j| {
-                (0..n_s)
-                    .map(|i| wi_all[i] * self.dphi[(i, j)])
-                    .sum::<f64>()
-                    .abs()
-            })
-            .fold(0.0, f64::max);
+        let feature_residual = weighted_feature_sum(self.dphi, &wi_all).amax();
         HiRepsSolution {
             eta,
             xi,
@@ -497,10 +534,188 @@ impl HiRepsProblem<'_> {
         }
     }
 
+    /// g, its gradient and (when `hessian`) its Hessian in the natural variables (η, ξ, v) —
+    /// (η, v) with ξ = 0 held fixed when `with_xi` is false.
+    ///
+    /// With a_io = δ_i + ξ λ_io the dual is the perspective η F(a/η) of a log-sum-exp, so it is
+    /// jointly convex, and its Hessian is (1/η) Cov_ŵ(y_io) of y_io = (−a_io/η, λ_io, Δφ_i)
+    /// under the normalised weights ŵ_io (plus 2 λ_v on the v block).
+    pub fn derivatives(
+        &self,
+        eta: f64,
+        xi: f64,
+        v: &[f64],
+        with_xi: bool,
+        hessian: bool,
+    ) -> (f64, Vec<f64>, Option<DMatrix<f64>>) {
+        let n_s = self.rewards.len();
+        let n = n_s as f64;
+        let k = self.log_resp.ncols();
+        let m_f = v.len();
+        let xi = if with_xi { xi } else { 0.0 };
+        let delta = bellman_errors(self.rewards, self.dphi, v);
+        let power = 1.0 + xi / eta;
+        let mut m = f64::NEG_INFINITY;
+        for o in 0..k {
+            for (i, d) in delta.iter().enumerate() {
+                let lam = self.log_resp[(i, o)];
+                if lam > f64::NEG_INFINITY {
+                    m = m.max(d / eta + power * lam);
+                }
+            }
+        }
+        // Unnormalised moments; divided by s at the end.
+        let (mut s, mut ea, mut el, mut eaa, mut eal, mut ell) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut wi = vec![0.0; n_s];
+        let mut wa = vec![0.0; n_s];
+        let mut wl = vec![0.0; n_s];
+        for o in 0..k {
+            for i in 0..n_s {
+                let lam = self.log_resp[(i, o)];
+                if lam == f64::NEG_INFINITY {
+                    continue;
+                }
+                let a = delta[i] + xi * lam;
+                let e = (delta[i] / eta + power * lam - m).exp();
+                s += e;
+                ea += e * a;
+                el += e * lam;
+                wi[i] += e;
+                if hessian {
+                    eaa += e * a * a;
+                    eal += e * a * lam;
+                    ell += e * lam * lam;
+                    wa[i] += e * a;
+                    wl[i] += e * lam;
+                }
+            }
+        }
+        let l = m + (s / n).ln();
+        let (ea, el) = (ea / s, el / s);
+        for w in wi.iter_mut() {
+            *w /= s;
+        }
+        let ephi = weighted_feature_sum(self.dphi, &wi);
+        let reg: f64 = v.iter().map(|x| x * x).sum();
+        let value = eta * self.epsilon + xi * self.kappa + eta * l + self.lambda_v * reg;
+        let mut grad = vec![self.epsilon + l - ea / eta];
+        if with_xi {
+            grad.push(self.kappa + el);
+        }
+        grad.extend(ephi.iter().zip(v).map(|(e, x)| e + 2.0 * self.lambda_v * x));
+        if !hessian {
+            return (value, grad, None);
+        }
+        let (eaa, eal, ell) = (eaa / s, eal / s, ell / s);
+        for w in wa.iter_mut().chain(wl.iter_mut()) {
+            *w /= s;
+        }
+        let off = if with_xi { 2 } else { 1 };
+        let dim = off + m_f;
+        let mut h = DMatrix::zeros(dim, dim);
+        // E[y yᵀ] − E[y] E[y]ᵀ, y = (b = −a/η, λ, Δφ).
+        let (eb, ebb) = (-ea / eta, eaa / (eta * eta));
+        h[(0, 0)] = ebb - eb * eb;
+        let ebphi = weighted_feature_sum(self.dphi, &wa) / -eta;
+        if with_xi {
+            let ebl = -eal / eta;
+            h[(0, 1)] = ebl - eb * el;
+            h[(1, 0)] = h[(0, 1)];
+            h[(1, 1)] = ell - el * el;
+            let elphi = weighted_feature_sum(self.dphi, &wl);
+            for j in 0..m_f {
+                let c = elphi[j] - el * ephi[j];
+                h[(1, off + j)] = c;
+                h[(off + j, 1)] = c;
+            }
+        }
+        for j in 0..m_f {
+            let c = ebphi[j] - eb * ephi[j];
+            h[(0, off + j)] = c;
+            h[(off + j, 0)] = c;
+        }
+        // Σ_i ŵ_i Δφ_i Δφ_iᵀ as one matrix product (the dominant cost: N m²).
+        let sw: Vec<f64> = wi.iter().map(|w| w.sqrt()).collect();
+        let mut scaled = self.dphi.clone();
+        for mut col in scaled.column_iter_mut() {
+            for (x, r) in col.iter_mut().zip(&sw) {
+                *x *= r;
+            }
+        }
+        let second = scaled.transpose() * &scaled;
+        for a in 0..m_f {
+            for b in 0..m_f {
+                h[(off + a, off + b)] = second[(a, b)] - ephi[a] * ephi[b];
+            }
+        }
+        h /= eta;
+        for j in 0..m_f {
+            h[(off + j, off + j)] += 2.0 * self.lambda_v;
+        }
+        (value, grad, Some(h))
+    }
+
+    /// Newton on (η, [ξ,] v) from `x0` (natural variables), within the bounds of η and ξ.
+    fn newton_solve(
+        &self,
+        x0: &[f64],
+        with_xi: bool,
+        options: &DualOptions,
+    ) -> crate::optim::LbfgsResult {
+        let m = self.dphi.ncols();
+        let off = if with_xi { 2 } else { 1 };
+        let mut lower = vec![ETA_MIN];
+        let mut upper = vec![ETA_MAX];
+        if with_xi {
+            lower.push(XI_MIN);
+            upper.push(XI_MAX);
+        }
+        lower.extend(std::iter::repeat_n(f64::NEG_INFINITY, m));
+        upper.extend(std::iter::repeat_n(f64::INFINITY, m));
+        newton(
+            |x: &[f64], hess: bool| {
+                let xi = if with_xi { x[1] } else { 0.0 };
+                self.derivatives(x[0], xi, &x[off..], with_xi, hess)
+            },
+            x0,
+            &lower,
+            &upper,
+            &NewtonOptions {
+                tolerance: options.tolerance,
+                max_iterations: options.max_iterations,
+                ..NewtonOptions::default()
+            },
+        )
+    }
+
     /// Minimises the dual with the active-set rule for ξ.
     pub fn solve(&self, options: &DualOptions) -> Result<HiRepsSolution, String> {
         self.check()?;
         let m = self.dphi.ncols();
+        if options.solver == DualSolver::Newton {
+            let mut x0 = vec![initial_eta(self.rewards, self.epsilon)];
+            x0.extend(std::iter::repeat_n(0.0, m));
+            let r1 = self.newton_solve(&x0, false, options);
+            let first = self.at(r1.x[0], 0.0, &r1.x[1..]);
+            if first.cross_entropy <= self.kappa + KAPPA_SLACK {
+                return Ok(HiRepsSolution {
+                    iterations: r1.iterations,
+                    converged: r1.converged,
+                    ..first
+                });
+            }
+            let eta1 = r1.x[0];
+            let mut x0 = vec![eta1, eta1.clamp(XI_MIN, XI_MAX)];
+            x0.extend_from_slice(&r1.x[1..]);
+            let r2 = self.newton_solve(&x0, true, options);
+            let sol = self.at(r2.x[0], r2.x[1], &r2.x[2..]);
+            return Ok(HiRepsSolution {
+                iterations: r1.iterations + r2.iterations,
+                converged: r2.converged,
+                binding: true,
+                ..sol
+            });
+        }
         let lbfgs = LbfgsOptions {
             tolerance: options.tolerance,
             max_iterations: options.max_iterations,

@@ -23,7 +23,7 @@
 //! cross-entropy above κ and `converged` = 0 in the diagnostics — raise κ (c_κ closer to 1) or ε.
 //!
 //! Spec: `{"type": "hireps", "value_features": "fourier", "epsilon": 0.5, "kappa_factor": 0.9,
-//! "lambda_v": 1e-6, "tolerance": 1e-6, "max_iterations": 1000}` (`value_features` required;
+//! "lambda_v": 1e-6, "tolerance": 1e-6, "max_iterations": 1000, "solver": "newton"}` (`value_features` required;
 //! `kappa` and `kappa_factor` exclusive). Diagnostics: `kl`, `entropy` (mean over steps of the
 //! entropy of the sharpened responsibilities), `entropy_weighted`, `cross_entropy`, `kappa`,
 //! `entropy_old` (H̄_old), `eta`, `xi`, `feature_residual`, `iterations`, `converged`, `binding`.
@@ -41,7 +41,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::dual::{DualOptions, HiRepsProblem, HiRepsSolution};
+use crate::dual::{DualOptions, DualSolver, HiRepsProblem, HiRepsSolution};
 use crate::invalid_params;
 use crate::reps::{
     default_epsilon, default_lambda_v, default_max_iterations, default_tolerance, validate_common,
@@ -73,9 +73,12 @@ pub struct HiRepsSettings {
     /// Stop when the dual's gradient is below this (∞-norm).
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
-    /// L-BFGS iteration cap per solve.
+    /// Iteration cap of the dual's solver, per solve.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
+    /// The dual's solver: `"newton"` (default) or `"lbfgs"`.
+    #[serde(default)]
+    pub solver: DualSolver,
     /// γ of the discounted-with-resets value constraint (see [`crate::reps::RepsSettings::discount`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub discount: Option<f64>,
@@ -111,6 +114,7 @@ impl HiRepsSettings {
             lambda_v: default_lambda_v(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
+            solver: DualSolver::default(),
             discount: None,
         }
     }
@@ -254,6 +258,7 @@ impl HiReps {
             .solve(&DualOptions {
                 tolerance: self.settings.tolerance,
                 max_iterations: self.settings.max_iterations,
+                solver: self.settings.solver,
             })
             .map_err(|m| Error::numerical(&self.place, m))?;
         Ok((tr, sol, kappa, entropy_old))

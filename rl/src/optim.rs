@@ -1,4 +1,5 @@
-//! A small bound-constrained L-BFGS for the REPS / HiREPS duals (ALGORITHMS §4, §9).
+//! A small bound-constrained L-BFGS and a damped Newton method for the REPS / HiREPS duals
+//! (ALGORITHMS §4, §9).
 //!
 //! Why our own and not `argmin`: argmin-math 0.5 supports nalgebra only up to 0.34 (this workspace
 //! uses 0.35), its L-BFGS has no bounds (the duals need η ∈ [1e-8, 1e8], i.e. bounds on log η),
@@ -10,6 +11,12 @@
 //! projected-gradient active set); the memory keeps the last `memory` pairs (s, y) with sᵀy > 0.
 //! The stopping test is on the projected gradient, each component divided by `scale(x)_j`, so that
 //! a caller optimising log η can stop on the gradient in η itself.
+//!
+//! [`newton`] is a damped Newton method on the same box for duals whose Hessian is cheap (the
+//! REPS/HiREPS duals, whose Hessian is a weighted covariance): it converges where L-BFGS stalls
+//! on ill-conditioned value features.
+
+use nalgebra::{DMatrix, DVector};
 
 /// [`minimize`] gives up after this many iterations in a row without a decrease of f above
 /// rounding (1e-15 relative).
@@ -211,6 +218,154 @@ pub fn minimize(
     }
 }
 
+/// Options of [`newton`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewtonOptions {
+    /// Stop when ‖projected gradient‖∞ < tolerance.
+    pub tolerance: f64,
+    /// At most this many Newton steps.
+    pub max_iterations: usize,
+    /// A component with a finite positive lower bound shrinks by at most this factor per step
+    /// (a fraction-to-the-boundary rule for variables such as η that live on (0, ∞)).
+    pub max_shrink: f64,
+}
+
+impl Default for NewtonOptions {
+    fn default() -> Self {
+        NewtonOptions {
+            tolerance: 1e-6,
+            max_iterations: 100,
+            max_shrink: 10.0,
+        }
+    }
+}
+
+/// Solves (H + μ I) d = −g for the smallest μ ∈ {0, 1e-12·s, 1e-10·s, …} (s = max(1, max |H_jj|))
+/// that makes the matrix numerically positive definite.
+fn newton_direction(h: &DMatrix<f64>, g: &[f64]) -> Option<Vec<f64>> {
+    let n = g.len();
+    let size = (0..n).map(|j| h[(j, j)].abs()).fold(1.0f64, f64::max);
+    let rhs = DVector::from_iterator(n, g.iter().map(|v| -v));
+    let mut mu = 0.0;
+    for _ in 0..12 {
+        let mut m = h.clone();
+        for j in 0..n {
+            m[(j, j)] += mu;
+        }
+        if let Some(c) = m.cholesky() {
+            let d = c.solve(&rhs);
+            if d.iter().all(|v| v.is_finite()) {
+                return Some(d.iter().copied().collect());
+            }
+        }
+        mu = if mu == 0.0 { 1e-12 * size } else { mu * 100.0 };
+    }
+    None
+}
+
+/// Minimises a smooth convex `f` over the box [lower, upper] by damped Newton steps from `x0`.
+///
+/// `f(x, hessian)` returns the value, the gradient and, when `hessian` is true, the Hessian.
+/// Each iteration takes the Newton step on the components not held at a bound (Levenberg damping
+/// only if the Hessian is numerically singular), shortens it so that no component with a positive
+/// lower bound shrinks by more than `max_shrink` and none leaves the box, and backtracks (Armijo,
+/// c = 1e-4) until f decreases. It stops when the projected gradient is below the tolerance (∞-norm,
+/// unscaled), after `max_iterations`, or when no step decreases f (reported as not converged).
+pub fn newton(
+    mut f: impl FnMut(&[f64], bool) -> (f64, Vec<f64>, Option<DMatrix<f64>>),
+    x0: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    options: &NewtonOptions,
+) -> LbfgsResult {
+    let n = x0.len();
+    let ones = vec![1.0; n];
+    let mut x = x0.to_vec();
+    project(&mut x, lower, upper);
+    let (mut fx, mut g, mut h) = f(&x, true);
+    let mut iterations = 0;
+    let mut stat;
+    let mut converged;
+    loop {
+        let hold = held(&x, &g, lower, upper);
+        stat = stationarity(&g, &hold, &ones);
+        converged = stat < options.tolerance;
+        if converged || iterations >= options.max_iterations {
+            break;
+        }
+        let Some(hm) = h.take() else { break };
+        iterations += 1;
+        let free: Vec<usize> = (0..n).filter(|j| !hold[*j]).collect();
+        let hf = DMatrix::from_fn(free.len(), free.len(), |a, b| hm[(free[a], free[b])]);
+        let gf: Vec<f64> = free.iter().map(|j| g[*j]).collect();
+        let Some(df) = newton_direction(&hf, &gf) else {
+            break;
+        };
+        let mut d = vec![0.0; n];
+        for (a, j) in free.iter().enumerate() {
+            d[*j] = df[a];
+        }
+        let slope = dot(&g, &d);
+        // Not a descent direction (or NaN): stop.
+        if slope.is_nan() || slope >= 0.0 {
+            break;
+        }
+        // The longest step that keeps positive variables from collapsing and stays in the box.
+        let mut alpha_max: f64 = 1.0;
+        for j in 0..n {
+            if d[j] < 0.0 && lower[j].is_finite() {
+                let floor = if lower[j] > 0.0 {
+                    lower[j].max(x[j] / options.max_shrink)
+                } else {
+                    lower[j]
+                };
+                if x[j] + d[j] < floor {
+                    alpha_max = alpha_max.min(((x[j] - floor) / -d[j]).max(0.0));
+                }
+            } else if d[j] > 0.0 && upper[j].is_finite() && x[j] + d[j] > upper[j] {
+                alpha_max = alpha_max.min(((upper[j] - x[j]) / d[j]).max(0.0));
+            }
+        }
+        let mut alpha = alpha_max;
+        let mut accepted = None;
+        for _ in 0..60 {
+            if alpha <= 0.0 {
+                break;
+            }
+            let mut xn: Vec<f64> = x.iter().zip(&d).map(|(xi, di)| xi + alpha * di).collect();
+            // A step cut at a bound lands on it exactly (not an ulp inside).
+            for j in 0..n {
+                for b in [lower[j], upper[j]] {
+                    if b.is_finite() && (xn[j] - b).abs() <= 1e-12 * b.abs().max(1.0) {
+                        xn[j] = b;
+                    }
+                }
+            }
+            project(&mut xn, lower, upper);
+            let (fn_, _, _) = f(&xn, false);
+            if fn_.is_finite() && fn_ <= fx + 1e-4 * alpha * slope {
+                accepted = Some(xn);
+                break;
+            }
+            alpha *= 0.5;
+        }
+        let Some(xn) = accepted else { break };
+        x = xn;
+        let (v, gn, hn) = f(&x, true);
+        fx = v;
+        g = gn;
+        h = hn;
+    }
+    LbfgsResult {
+        x,
+        value: fx,
+        gradient: g,
+        iterations,
+        converged,
+        stationarity: stat,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,5 +410,38 @@ mod tests {
             (r.x[0] - 0.5).abs() < 1e-12 && (r.x[1] - 0.25).abs() < 1e-5,
             "{r:?}"
         );
+    }
+
+    #[test]
+    fn newton_on_a_convex_function_with_a_positive_variable() {
+        // f(x, y) = x − 2 ln x + (y − 3)² + x y / 10 on x > 0: convex, minimum inside the box.
+        let f = |p: &[f64], hess: bool| {
+            let (x, y) = (p[0], p[1]);
+            let v = x - 2.0 * x.ln() + (y - 3.0).powi(2) + x * y / 10.0;
+            let g = vec![1.0 - 2.0 / x + y / 10.0, 2.0 * (y - 3.0) + x / 10.0];
+            let h = hess.then(|| DMatrix::from_row_slice(2, 2, &[2.0 / (x * x), 0.1, 0.1, 2.0]));
+            (v, g, h)
+        };
+        let inf = f64::INFINITY;
+        let r = newton(
+            f,
+            &[100.0, -5.0],
+            &[1e-8, -inf],
+            &[1e8, inf],
+            &NewtonOptions::default(),
+        );
+        assert!(r.converged && r.iterations < 30, "{r:?}");
+        assert!(r.gradient.iter().all(|g| g.abs() < 1e-6), "{r:?}");
+        assert!(r.x[0] > 0.0);
+        // An upper bound on x that cuts the minimum off: the solution sits on it.
+        let r = newton(
+            f,
+            &[0.5, 0.0],
+            &[1e-8, -inf],
+            &[1.0, inf],
+            &NewtonOptions::default(),
+        );
+        assert!(r.converged, "{r:?}");
+        assert!((r.x[0] - 1.0).abs() < 1e-12 && r.gradient[0] < 0.0, "{r:?}");
     }
 }

@@ -9,7 +9,7 @@
 //! The weighter is stateless.
 //!
 //! Spec: `{"type": "reps", "value_features": "fourier", "epsilon": 0.5, "lambda_v": 1e-6,
-//! "tolerance": 1e-6, "max_iterations": 1000}` (`value_features` required).
+//! "tolerance": 1e-6, "max_iterations": 1000, "solver": "newton"}` (`value_features` required).
 //! Diagnostics: `kl` (achieved, ≈ ε), `eta`, `feature_residual`, `iterations`, `converged`.
 
 use std::collections::BTreeMap;
@@ -24,7 +24,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::dual::{DualOptions, RepsProblem, normalized_feature_differences};
+use crate::dual::{DualOptions, DualSolver, RepsProblem, normalized_feature_differences};
 use crate::invalid_params;
 use crate::transitions::Transitions;
 
@@ -43,9 +43,12 @@ pub struct RepsSettings {
     /// Stop when the dual's gradient is below this (∞-norm).
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
-    /// L-BFGS iteration cap.
+    /// Iteration cap of the dual's solver.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
+    /// The dual's solver: `"newton"` (default) or `"lbfgs"`.
+    #[serde(default)]
+    pub solver: DualSolver,
     /// γ of the discounted-with-resets variant (van Hoof et al. 2017; ALGORITHMS §4.1):
     /// Δφ_i = γ φ(s'_i) − φ(s_i) + (1 − γ) φ̄_0, φ̄_0 the mean features of the batch's initial
     /// states. It makes episodic data a stationary chain (a reset with probability 1 − γ per
@@ -111,6 +114,7 @@ impl RepsSettings {
             lambda_v: default_lambda_v(),
             tolerance: default_tolerance(),
             max_iterations: default_max_iterations(),
+            solver: DualSolver::default(),
             discount: None,
         }
     }
@@ -247,6 +251,7 @@ impl Weighter for Reps {
             .solve(&DualOptions {
                 tolerance: self.settings.tolerance,
                 max_iterations: self.settings.max_iterations,
+                solver: self.settings.solver,
             })
             .map_err(|m| Error::numerical(&self.place, m))?;
         let mut diagnostics = BTreeMap::new();

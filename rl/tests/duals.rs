@@ -6,7 +6,7 @@
 
 use nalgebra::DMatrix;
 use optinf_framework::rng::seeded;
-use optinf_rl::dual::{DualOptions, HiRepsProblem, RepsProblem};
+use optinf_rl::dual::{DualOptions, DualSolver, HiRepsProblem, RepsProblem};
 use proptest::prelude::*;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -157,7 +157,11 @@ fn a_zero_responsibility_is_a_zero_weight_not_a_nan() {
 
 #[test]
 fn reps_meets_its_constraints_at_the_optimum() {
-    for (seed, epsilon) in [(0u64, 0.5), (1, 0.1), (2, 1.0)] {
+    let cases = [(0u64, 0.5), (1, 0.1), (2, 1.0)];
+    for ((seed, epsilon), solver) in cases
+        .into_iter()
+        .flat_map(|c| [(c, DualSolver::Newton), (c, DualSolver::Lbfgs)])
+    {
         let s = synthetic(seed, 400, 5, 1, 0.0);
         let p = RepsProblem {
             rewards: &s.rewards,
@@ -165,12 +169,15 @@ fn reps_meets_its_constraints_at_the_optimum() {
             epsilon,
             lambda_v: 1e-6,
         };
-        let opts = DualOptions::default();
+        let opts = DualOptions {
+            solver,
+            ..DualOptions::default()
+        };
         let sol = p.solve(&opts).unwrap();
         // The stop rule bounds |∂g/∂η| = |ε − KL| and |Σ ŵ Δφ + 2 λ_v v| by the tolerance.
         let residual_bound = opts.tolerance + 2.0 * 1e-6 * sol.v.amax();
         println!(
-            "REPS ε = {epsilon}: KL = {:.7}, η = {:.4}, feature residual {:.2e}, {} iterations",
+            "REPS ({solver:?}) ε = {epsilon}: KL = {:.7}, η = {:.4}, feature residual {:.2e}, {} iterations",
             sol.kl, sol.eta, sol.feature_residual, sol.iterations
         );
         assert!(sol.converged);
@@ -234,36 +241,43 @@ fn hireps_entropy_bound_binding_and_not_binding() {
 fn hireps_with_one_option_is_reps() {
     let s = synthetic(4, 300, 5, 1, 0.0);
     let zero = DMatrix::zeros(300, 1);
-    let reps = RepsProblem {
-        rewards: &s.rewards,
-        dphi: &s.dphi,
-        epsilon: 0.5,
-        lambda_v: 1e-6,
+    for solver in [DualSolver::Newton, DualSolver::Lbfgs] {
+        let opts = DualOptions {
+            solver,
+            ..DualOptions::default()
+        };
+        let reps = RepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            epsilon: 0.5,
+            lambda_v: 1e-6,
+        }
+        .solve(&opts)
+        .unwrap();
+        let hi = HiRepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            log_resp: &zero,
+            epsilon: 0.5,
+            kappa: 0.0,
+            lambda_v: 1e-6,
+        }
+        .solve(&opts)
+        .unwrap();
+        let diff = reps
+            .log_weights
+            .iter()
+            .zip(&hi.log_weights)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        println!(
+            "dual level ({solver:?}): max |log w_REPS − log w_HiREPS| = {diff:e}, η {} vs {}",
+            reps.eta, hi.eta
+        );
+        assert!(reps.converged && hi.converged);
+        assert!(diff < 1e-9);
+        assert_eq!(hi.xi, 0.0);
     }
-    .solve(&DualOptions::default())
-    .unwrap();
-    let hi = HiRepsProblem {
-        rewards: &s.rewards,
-        dphi: &s.dphi,
-        log_resp: &zero,
-        epsilon: 0.5,
-        kappa: 0.0,
-        lambda_v: 1e-6,
-    }
-    .solve(&DualOptions::default())
-    .unwrap();
-    let diff = reps
-        .log_weights
-        .iter()
-        .zip(&hi.log_weights)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    println!(
-        "dual level: max |log w_REPS − log w_HiREPS| = {diff:e}, η {} vs {}",
-        reps.eta, hi.eta
-    );
-    assert!(diff < 1e-9);
-    assert_eq!(hi.xi, 0.0);
 }
 
 proptest! {
@@ -358,4 +372,160 @@ fn an_infeasible_entropy_bound_ends_at_the_xi_bound_with_finite_weights() {
     assert!(sol.binding && sol.cross_entropy > 0.0);
     assert!(!sol.converged || sol.xi >= 0.99 * optinf_rl::dual::XI_MAX);
     assert!(sol.log_weights.iter().all(|w| w.is_finite()));
+}
+
+/// Relative error of the analytic Hessian of `derivatives` against central differences of its
+/// gradient at x = (η, [ξ,] v).
+fn hessian_error(p: &HiRepsProblem<'_>, x: &[f64], with_xi: bool) -> f64 {
+    let off = if with_xi { 2 } else { 1 };
+    let eval = |x: &[f64], h: bool| {
+        let xi = if with_xi { x[1] } else { 0.0 };
+        p.derivatives(x[0], xi, &x[off..], with_xi, h)
+    };
+    let (_, _, h) = eval(x, true);
+    let h = h.unwrap();
+    let d = x.len();
+    let mut num = DMatrix::zeros(d, d);
+    for j in 0..d {
+        let step = 1e-5 * x[j].abs().max(1.0);
+        let mut xp = x.to_vec();
+        let mut xm = x.to_vec();
+        xp[j] += step;
+        xm[j] -= step;
+        let (gp, gm) = (eval(&xp, false).1, eval(&xm, false).1);
+        for i in 0..d {
+            num[(i, j)] = (gp[i] - gm[i]) / (2.0 * step);
+        }
+    }
+    (&num - &h).norm() / h.norm()
+}
+
+#[test]
+fn analytic_hessian_matches_central_differences_of_the_gradient() {
+    let mut worst: f64 = 0.0;
+    for seed in 0..6u64 {
+        let s = synthetic(seed, 200, 4, 3, 1.5);
+        let p = HiRepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            log_resp: &s.log_resp,
+            epsilon: 0.5,
+            kappa: 0.4,
+            lambda_v: 1e-3,
+        };
+        let mut rng = seeded(seed, 9);
+        let eta = rng.random_range(0.3..3.0);
+        let xi = rng.random_range(0.05..2.0);
+        let v: Vec<f64> = (0..4).map(|_| rng.random_range(-1.0..1.0)).collect();
+        // Value and gradient agree with `dual`.
+        let d = p.dual(eta, xi, &v);
+        let (value, grad, _) = p.derivatives(eta, xi, &v, true, false);
+        assert!((value - d.value).abs() < 1e-12 * d.value.abs().max(1.0));
+        assert!((grad[0] - d.d_eta).abs() < 1e-10 && (grad[1] - d.d_xi).abs() < 1e-10);
+        let mut x = vec![eta, xi];
+        x.extend(&v);
+        worst = worst.max(hessian_error(&p, &x, true));
+        let mut x = vec![eta];
+        x.extend(&v);
+        worst = worst.max(hessian_error(&p, &x, false));
+    }
+    println!("relative Hessian error: {worst:.2e}");
+    assert!(worst < 1e-6, "{worst}");
+}
+
+#[test]
+fn newton_and_lbfgs_reach_the_same_optimum() {
+    let s = synthetic(21, 400, 5, 3, 1.5);
+    let h_old = mean_entropy(&s.log_resp);
+    for kappa in [0.7 * h_old, 10.0] {
+        let p = HiRepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            log_resp: &s.log_resp,
+            epsilon: 0.5,
+            kappa,
+            lambda_v: 1e-6,
+        };
+        let tight = |solver| DualOptions {
+            tolerance: 1e-9,
+            max_iterations: 5000,
+            solver,
+        };
+        let n = p.solve(&tight(DualSolver::Newton)).unwrap();
+        let l = p.solve(&tight(DualSolver::Lbfgs)).unwrap();
+        println!(
+            "κ {kappa:.3}: Newton η {:.6} ξ {:.6} KL {:.8} ({} its) | L-BFGS η {:.6} ξ {:.6} KL {:.8} ({} its)",
+            n.eta, n.xi, n.kl, n.iterations, l.eta, l.xi, l.kl, l.iterations
+        );
+        assert!(n.converged);
+        assert!(
+            (n.eta - l.eta).abs() < 1e-5 * n.eta,
+            "{} vs {}",
+            n.eta,
+            l.eta
+        );
+        assert!((n.xi - l.xi).abs() < 1e-5 * n.xi.max(1.0));
+        assert!((n.kl - 0.5).abs() < 1e-6);
+        let diff = n
+            .normalized
+            .iter()
+            .zip(l.normalized.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(diff < 1e-6, "weights differ by {diff}");
+    }
+}
+
+#[test]
+fn newton_converges_on_nearly_collinear_value_features() {
+    // Value features with a near-duplicate column and wildly different scales: an ill-conditioned
+    // dual (the pendulum's Fourier features on (sin θ, cos θ, θ̇) are nearly collinear too).
+    let s = synthetic(31, 2000, 6, 2, 1.0);
+    let mut dphi = s.dphi.clone();
+    for i in 0..dphi.nrows() {
+        dphi[(i, 5)] = dphi[(i, 0)] + 1e-4 * dphi[(i, 5)];
+        dphi[(i, 4)] *= 50.0;
+    }
+    let h_old = mean_entropy(&s.log_resp);
+    let p = HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &dphi,
+        log_resp: &s.log_resp,
+        epsilon: 0.5,
+        kappa: 0.8 * h_old,
+        lambda_v: 1e-6,
+    };
+    let opts = DualOptions {
+        tolerance: 1e-6,
+        max_iterations: 300,
+        solver: DualSolver::Newton,
+    };
+    let n = p.solve(&opts).unwrap();
+    let l = p
+        .solve(&DualOptions {
+            solver: DualSolver::Lbfgs,
+            ..opts.clone()
+        })
+        .unwrap();
+    println!(
+        "collinear: Newton KL {:.8}, residual {:.1e}, {} its, converged {} | L-BFGS KL {:.8}, residual {:.1e}, {} its, converged {}",
+        n.kl,
+        n.feature_residual,
+        n.iterations,
+        n.converged,
+        l.kl,
+        l.feature_residual,
+        l.iterations,
+        l.converged
+    );
+    assert!(n.converged && n.iterations < 100);
+    assert!((n.kl - 0.5).abs() < 1e-5, "KL {}", n.kl);
+    // The stop rule bounds |Σ ŵ Δφ + 2 λ_v v|; along the near-duplicate direction v is large, so
+    // the ridge term is part of the bound (as in `reps_meets_its_constraints_at_the_optimum`).
+    let bound = opts.tolerance + 2.0 * 1e-6 * n.v.amax();
+    assert!(
+        n.feature_residual <= bound,
+        "{} > {bound}",
+        n.feature_residual
+    );
 }

@@ -11,7 +11,12 @@
 //! ```
 //!
 //! ρ = `ridge` (default 1e-6) is measured in samples, so scaling all weights changes nothing; it
-//! acts on every feature, the constant one included. If the regularised normal matrix is still
+//! acts on every feature, the constant one included. `shrinkage` s (default 0) adds a relative
+//! ridge s · diag(Σ_t w̃_t φ_t φ_tᵀ): the ridge of standardised features, which shrinks every
+//! gain by about 1/(1 + s) (exactly, for orthogonal features) whatever the feature's scale. In
+//! reinforcement learning with a torque limit it pulls gains that the data do not support back
+//! from deep saturation, where the commanded action no longer matters and exploration noise
+//! has no effect (see `experiments/pendulum-rl.json`). If the regularised normal matrix is still
 //! singular (ρ = 0 and a feature without data) the minimum-norm least-squares solution is used.
 //! `"covariance": "diagonal"` keeps only the diagonal of Σ. The variance floor `min_std` (default
 //! 1e-3, in action units) then raises every eigenvalue of Σ (every variance when diagonal) below
@@ -28,7 +33,7 @@
 //! about `scale` standard deviations per unit of feature. Σ is kept.
 //!
 //! Spec: `{"type": "linear_gaussian", "features": node, "covariance": "full", "ridge": 1e-6,
-//! "min_std": 1e-3, "init_std": 1.0, "weights": [[...]], "cov": [[...]]}` (`weights`: d_a rows
+//! "shrinkage": 0, "min_std": 1e-3, "init_std": 1.0, "weights": [[...]], "cov": [[...]]}` (`weights`: d_a rows
 //! of d; `cov`: d_a rows of d_a, symmetric positive definite; both as saved). Unfitted, W = 0 and
 //! Σ = init_std² I.
 
@@ -67,6 +72,7 @@ pub enum CovarianceKind {
 pub struct LinearGaussian {
     covariance: CovarianceKind,
     ridge: f64,
+    shrinkage: f64,
     min_std: f64,
     init_std: f64,
     /// d_a × d.
@@ -86,6 +92,8 @@ struct Settings {
     covariance: CovarianceKind,
     #[serde(default = "default_ridge")]
     ridge: f64,
+    #[serde(default)]
+    shrinkage: f64,
     #[serde(default = "default_min_std")]
     min_std: f64,
     #[serde(default = "default_init_std")]
@@ -120,6 +128,7 @@ impl LinearGaussian {
         let mut g = LinearGaussian {
             covariance,
             ridge,
+            shrinkage: 0.0,
             min_std,
             init_std,
             weights: DMatrix::zeros(actions, dim),
@@ -130,6 +139,12 @@ impl LinearGaussian {
         // init_std > 0 (checked by the factory) makes the identity multiple positive definite.
         let _ = g.set_cov(cov);
         g
+    }
+
+    /// The same sub-policy with the relative ridge `shrinkage` s ≥ 0 (see the module docs).
+    pub fn with_shrinkage(mut self, shrinkage: f64) -> Self {
+        self.shrinkage = shrinkage;
+        self
     }
 
     /// The mean weights W (d_a × d).
@@ -187,6 +202,12 @@ impl LinearGaussian {
                 s.ridge
             )));
         }
+        if !(s.shrinkage.is_finite() && s.shrinkage >= 0.0) {
+            return Err(bad(format!(
+                "`shrinkage` {} must be a finite number ≥ 0 (0: none; 0.02 shrinks unsupported gains by about 2 % per fit)",
+                s.shrinkage
+            )));
+        }
         if !(s.min_std.is_finite() && s.min_std > 0.0) {
             return Err(bad(format!(
                 "`min_std` {} must be a finite number > 0",
@@ -200,7 +221,8 @@ impl LinearGaussian {
             )));
         }
         let d = ctx.input_space.dim();
-        let mut g = LinearGaussian::new(da, d, s.covariance, s.ridge, s.min_std, s.init_std);
+        let mut g = LinearGaussian::new(da, d, s.covariance, s.ridge, s.min_std, s.init_std)
+            .with_shrinkage(s.shrinkage);
         if let Some(w) = s.weights {
             if w.len() != da
                 || w.iter()
@@ -326,14 +348,19 @@ impl Parametric for LinearGaussian {
                 .map(|i| m.row(i).iter().copied().collect())
                 .collect()
         };
-        json!({
+        let mut spec = json!({
             "covariance": self.covariance,
             "ridge": self.ridge,
             "min_std": self.min_std,
             "init_std": self.init_std,
             "weights": rows(&self.weights),
             "cov": rows(&self.cov),
-        })
+        });
+        // Written only when set, so that models without it read and print as before.
+        if self.shrinkage != 0.0 {
+            spec["shrinkage"] = json!(self.shrinkage);
+        }
+        spec
     }
 
     fn parameters(&self) -> Vec<f64> {
@@ -454,7 +481,7 @@ impl SubPolicy for LinearGaussian {
         }
         let mut normal = phi.transpose() * &xw;
         for j in 0..d {
-            normal[(j, j)] += self.ridge;
+            normal[(j, j)] += self.ridge + self.shrinkage * normal[(j, j)];
         }
         let rhs = xw.transpose() * a; // d × d_a
         let wt = match normal.clone().cholesky() {
