@@ -13,10 +13,10 @@
 //! ρ = `ridge` (default 1e-6) is measured in samples, so scaling all weights changes nothing; it
 //! acts on every feature, the constant one included. `shrinkage` s (default 0) adds a relative
 //! ridge s · diag(Σ_t w̃_t φ_t φ_tᵀ): the ridge of standardised features, which shrinks every
-//! gain by about 1/(1 + s) (exactly, for orthogonal features) whatever the feature's scale. In
-//! reinforcement learning with a torque limit it pulls gains that the data do not support back
-//! from deep saturation, where the commanded action no longer matters and exploration noise
-//! has no effect (see `experiments/pendulum-rl.json`). If the regularised normal matrix is still
+//! gain by about 1/(1 + s) (exactly, for orthogonal features) whatever the feature's scale. It
+//! is meant to keep gains that the data do not support from drifting into deep torque
+//! saturation; on the pendulum swing-up by RL (`experiments/pendulum-rl.json`) s = 0.02 and 0.05
+//! made the results worse, so that spec leaves it at 0. If the regularised normal matrix is still
 //! singular (ρ = 0 and a feature without data) the minimum-norm least-squares solution is used.
 //! `"covariance": "diagonal"` keeps only the diagonal of Σ. The variance floor `min_std` (default
 //! 1e-3, in action units) then raises every eigenvalue of Σ (every variance when diagonal) below
