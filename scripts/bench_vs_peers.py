@@ -54,6 +54,8 @@ def load_optinf(out):
     figs = {}
     for line in open(os.path.join(out, "optinf.jsonl")):
         line = line.strip()
+        if line.startswith("JSON "):
+            line = line[5:]
         if line.startswith("{"):
             v = json.loads(line)
             figs[v["name"]] = v
