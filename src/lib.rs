@@ -51,6 +51,7 @@ pub fn resolve_plugins(
 }
 
 pub mod bench;
+pub mod fuzzing;
 pub mod plugin_check;
 
 pub mod experiment;

@@ -42,6 +42,8 @@ pub mod sub_policy;
 pub mod termination;
 mod util;
 
+pub use util::MAX_PARAMETERS;
+
 use optinf_framework::registry::{Origin, Registry};
 
 pub use activation::softmax::SoftmaxActivation;

@@ -5,6 +5,27 @@ use optinf_framework::component::ComponentContext;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::space::Space;
 
+/// The most parameters (table entries, weights) one component may have: 10⁷ (80 MB of `f64`).
+/// A larger table is refused when the component is built, with a spec error naming the component
+/// and the sizes, instead of exhausting memory.
+pub const MAX_PARAMETERS: usize = 10_000_000;
+
+/// Checks that a component with `rows × cols` parameters stays within [`MAX_PARAMETERS`];
+/// `what` describes the table, e.g. `"states × options"`.
+pub fn check_size(place: &str, kind: &str, what: &str, rows: usize, cols: usize) -> Result<()> {
+    match rows.checked_mul(cols) {
+        Some(c) if c <= MAX_PARAMETERS => Ok(()),
+        _ => Err(SpecError::InvalidParams {
+            place: place.to_string(),
+            kind: kind.to_string(),
+            message: format!(
+                "a table of {rows} × {cols} ({what}) exceeds the limit of {MAX_PARAMETERS} parameters per component; use a smaller space or fewer options"
+            ),
+        }
+        .into()),
+    }
+}
+
 /// The size n of a component's `Discrete(n)` input node, or a spec error naming the node.
 pub fn discrete_input(ctx: &ComponentContext, what: &str) -> Result<usize> {
     match ctx.input_space {

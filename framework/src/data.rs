@@ -450,10 +450,10 @@ fn value_row(v: &Value) -> Option<Vec<f64>> {
 
 fn describe_value(v: &Value) -> String {
     let s = v.to_string();
-    if s.len() > 40 {
-        format!("{}…", &s[..40])
-    } else {
-        s
+    match s.char_indices().nth(40) {
+        // Cut at a character boundary: a byte index could fall inside a multi-byte character.
+        Some((cut, _)) => format!("{}…", &s[..cut]),
+        None => s,
     }
 }
 

@@ -15,7 +15,7 @@ use crate::graph::{FeatureGraph, FeatureSet, NodeRef, STATE};
 use crate::io::{Overwrite, read_text, write_atomic};
 use crate::registry::{Registry, split_kind};
 use crate::space::Space;
-use crate::spec::{EmSpec, InitSpec, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
+use crate::spec::{EmSpec, InitSpec, MAX_OPTIONS, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
 
 /// A component bound to the feature node it reads.
 #[derive(Debug)]
@@ -128,6 +128,13 @@ impl OptionModel {
             return Err(
                 SpecError::invalid("options", "0 options: a model needs at least one").into(),
             );
+        }
+        if spec.options > MAX_OPTIONS {
+            return Err(SpecError::invalid(
+                "options",
+                format!("{} options exceed the limit of {MAX_OPTIONS}", spec.options),
+            )
+            .into());
         }
         if let Some(f) = &spec.format {
             if f != MODEL_FORMAT {

@@ -34,6 +34,10 @@ use crate::space::Space;
 pub const MODEL_FORMAT: &str = "optinf-model";
 /// Version of the saved-model format written by this library.
 pub const MODEL_VERSION: u32 = 1;
+/// The most options a model may have. Every option holds its own termination and sub-policy, so
+/// the model's size grows with K; a larger `options` is refused with a spec error when the model
+/// is built.
+pub const MAX_OPTIONS: usize = 1_000;
 
 /// A model spec, or a saved model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,7 +49,7 @@ pub struct ModelSpec {
     /// The saved-model format version.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub version: Option<u32>,
-    /// Number of options K (at least 1).
+    /// Number of options K (at least 1, at most [`MAX_OPTIONS`]).
     pub options: usize,
     /// Seed of the initialisation (and of anything else random in fitting).
     #[serde(default)]

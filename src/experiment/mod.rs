@@ -63,8 +63,14 @@ pub struct RunReport {
 /// Reads an experiment spec, applying the quick patch if asked.
 pub fn read_spec(path: &Path, quick: bool) -> Result<(ExperimentSpec, Value)> {
     let text = read_text(path)?;
-    let place = path.display().to_string();
-    let mut value: Value = serde_json::from_str(&text).map_err(|e| Error::json(&place, &e))?;
+    parse_spec_str(&text, &path.display().to_string(), quick)
+}
+
+/// Parses and validates an experiment spec from JSON text, applying the quick patch if asked;
+/// `place` names the source in errors. Gives the spec and its JSON value (after the patch).
+pub fn parse_spec_str(text: &str, place: &str, quick: bool) -> Result<(ExperimentSpec, Value)> {
+    let place = place.to_string();
+    let mut value: Value = serde_json::from_str(text).map_err(|e| Error::json(&place, &e))?;
     if quick {
         if let Some(patch) = value.get("quick").cloned() {
             merge_patch(&mut value, &patch);
@@ -139,6 +145,19 @@ fn variants(spec: &ExperimentSpec, value: &Value) -> Result<Vec<(String, Experim
             ))
         })
         .collect()
+}
+
+/// Checks an experiment spec without running anything: expands the sweep variants and, for each,
+/// builds the environment and the model (or checks the comparison's methods). Gives the number
+/// of variants. `value` is the spec's JSON value as [`parse_spec_str`] gives it.
+pub fn check_spec(
+    registry: &optinf_framework::Registry,
+    spec: &ExperimentSpec,
+    value: &Value,
+) -> Result<usize> {
+    let variants = variants(spec, value)?;
+    check_variants(registry, &variants)?;
+    Ok(variants.len())
 }
 
 fn check_variants(

@@ -103,7 +103,27 @@ pub enum Seeds {
     List(Vec<u64>),
 }
 
+/// The most seeds an experiment may run (a count or a list); each seed is a whole job per
+/// variant.
+pub const MAX_SEEDS: u64 = 10_000;
+
+/// The most variants the sweeps of an experiment may give (the product of their value counts).
+pub const MAX_VARIANTS: usize = 10_000;
+
 impl Seeds {
+    /// Number of seeds, without listing them.
+    pub fn len(&self) -> u64 {
+        match self {
+            Seeds::Count(n) => *n,
+            Seeds::List(v) => v.len() as u64,
+        }
+    }
+
+    /// True when there is no seed.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
     /// The seeds.
     pub fn list(&self) -> Vec<u64> {
         match self {
@@ -320,10 +340,17 @@ impl ExperimentSpec {
             )
             .into());
         }
-        if self.seeds.list().is_empty() {
+        if self.seeds.is_empty() {
             return Err(SpecError::invalid(
                 "seeds",
                 "no seeds: give a count ≥ 1 or a non-empty list",
+            )
+            .into());
+        }
+        if self.seeds.len() > MAX_SEEDS {
+            return Err(SpecError::invalid(
+                "seeds",
+                format!("{} seeds exceed the limit of {MAX_SEEDS}", self.seeds.len()),
             )
             .into());
         }
@@ -389,6 +416,20 @@ impl ExperimentSpec {
                     Some(rl) => rl.validate()?,
                 }
             }
+        }
+        let combinations = self
+            .sweep
+            .iter()
+            .flat_map(Sweeps::list)
+            .try_fold(1usize, |c, s| c.checked_mul(s.values.len()));
+        if combinations.is_none_or(|c| c > MAX_VARIANTS) {
+            return Err(SpecError::invalid(
+                "sweep",
+                format!(
+                    "the sweeps give more than {MAX_VARIANTS} variants (the product of their numbers of values); sweep fewer settings or values"
+                ),
+            )
+            .into());
         }
         for s in self.sweep.iter().flat_map(Sweeps::list) {
             if s.values.is_empty() {

@@ -89,6 +89,7 @@ impl SoftmaxActivation {
         solver.validate(&ctx.place, params.kind())?;
         let d = ctx.input_space.dim();
         let k = ctx.options;
+        crate::util::check_size(&ctx.place, params.kind(), "options × features", k, d)?;
         let mut a = SoftmaxActivation::uniform(k, d, solver);
         if let Some(rows) = s.weights {
             a.model = Multinomial::from_rows(k, d, &rows)

@@ -16,7 +16,9 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_table, discrete_input, ln, set_table, state_indices};
+use crate::util::{
+    check_pseudo_count, check_size, check_table, discrete_input, ln, set_table, state_indices,
+};
 
 const PLACE: &str = "tabular activation";
 
@@ -58,6 +60,13 @@ impl TabularActivation {
     pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
         let s: Settings = params.parse()?;
         let n = discrete_input(ctx, "tabular activation")?;
+        check_size(
+            &ctx.place,
+            params.kind(),
+            "states × options",
+            n,
+            ctx.options,
+        )?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
         let mut a = TabularActivation::uniform(n, ctx.options, s.pseudo_count);
         if let Some(p) = s.probs {

@@ -60,8 +60,10 @@ impl FourierFeatures {
     pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
         let s: Settings = params.parse()?;
         let d = ctx.input_space.dim();
-        let count = (0..d).try_fold(1usize, |c, _| {
-            c.checked_mul(s.order + 1).filter(|v| *v <= MAX_FEATURES)
+        let count = s.order.checked_add(1).and_then(|radix| {
+            (0..d).try_fold(1usize, |c, _| {
+                c.checked_mul(radix).filter(|v| *v <= MAX_FEATURES)
+            })
         });
         let Some(count) = count else {
             return Err(SpecError::InvalidParams {

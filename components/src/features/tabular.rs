@@ -30,7 +30,10 @@ impl TabularFeatures {
     pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
         let _: Settings = params.parse()?;
         match ctx.input_space {
-            Space::Discrete { n } => Ok(Box::new(TabularFeatures::new(n))),
+            Space::Discrete { n } => {
+                crate::util::check_size(&ctx.place, params.kind(), "one-hot columns", 1, n)?;
+                Ok(Box::new(TabularFeatures::new(n)))
+            }
             ref other => Err(SpecError::SpaceMismatch {
                 place: ctx.place.clone(),
                 message: format!(

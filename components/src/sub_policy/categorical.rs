@@ -76,6 +76,7 @@ impl CategoricalSubPolicy {
                 .into());
             }
         };
+        crate::util::check_size(&ctx.place, params.kind(), "actions", 1, m)?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
         let mut c = CategoricalSubPolicy::uniform(m, ctx.input_space.dim(), s.pseudo_count);
         if let Some(p) = s.probs {

@@ -91,6 +91,7 @@ impl SoftmaxSubPolicy {
         };
         solver.validate(&ctx.place, params.kind())?;
         let d = ctx.input_space.dim();
+        crate::util::check_size(&ctx.place, params.kind(), "actions × features", m, d)?;
         let mut p = SoftmaxSubPolicy::uniform(m, d, solver);
         if let Some(rows) = s.weights {
             p.model = Multinomial::from_rows(m, d, &rows)

@@ -21,7 +21,9 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_table, discrete_input, ln, set_table, state_indices};
+use crate::util::{
+    check_pseudo_count, check_size, check_table, discrete_input, ln, set_table, state_indices,
+};
 
 const PLACE: &str = "tabular sub-policy";
 
@@ -76,6 +78,7 @@ impl TabularSubPolicy {
                 .into());
             }
         };
+        check_size(&ctx.place, params.kind(), "states × actions", n, m)?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
         let mut p = TabularSubPolicy::uniform(n, m, s.pseudo_count);
         if let Some(table) = s.probs {

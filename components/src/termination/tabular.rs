@@ -18,7 +18,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, discrete_input, state_indices};
+use crate::util::{check_pseudo_count, check_size, discrete_input, state_indices};
 
 const PLACE: &str = "tabular termination";
 
@@ -66,6 +66,7 @@ impl TabularTermination {
     pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Termination>> {
         let s: Settings = params.parse()?;
         let n = discrete_input(ctx, "tabular termination")?;
+        check_size(&ctx.place, params.kind(), "states", n, 1)?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
         let bad = |message: String| -> Error {
             SpecError::InvalidParams {
