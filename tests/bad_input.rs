@@ -527,7 +527,7 @@ fn lib_cases() -> Vec<LibCase> {
         LibCase {
             name: "a table too large to allocate (was an abort)",
             run: || build(base(), Space::discrete(1usize << 40), Space::discrete(2)),
-            expect: |e| matches!(e, Error::Spec(SpecError::Invalid { .. })),
+            expect: |e| matches!(e, Error::Spec(SpecError::InvalidParams { .. })),
             contains: &["activation", "too large", "fourier"],
         },
         LibCase {
@@ -1010,7 +1010,7 @@ fn lib_cases() -> Vec<LibCase> {
             name: "too many options (was an abort)",
             run: || build_discrete(with(base(), "/options", json!(1u64 << 40))),
             expect: |e| matches!(e, Error::Spec(SpecError::Invalid { place, .. }) if place == "options"),
-            contains: &["options", "at most 65536"],
+            contains: &["options", "exceed the limit of 1000"],
         },
         LibCase {
             name: "per-option list of the wrong length",

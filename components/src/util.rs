@@ -5,6 +5,27 @@ use optinf_framework::component::ComponentContext;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::space::Space;
 
+/// The most parameters (table entries, weights) one component may have: 10⁷ (80 MB of `f64`).
+/// A larger table is refused when the component is built, with a spec error naming the component
+/// and the sizes, instead of exhausting memory.
+pub const MAX_PARAMETERS: usize = 10_000_000;
+
+/// Checks that a component with `rows × cols` parameters stays within [`MAX_PARAMETERS`];
+/// `what` describes the table, e.g. `"states × options"`.
+pub fn check_size(place: &str, kind: &str, what: &str, rows: usize, cols: usize) -> Result<()> {
+    match rows.checked_mul(cols) {
+        Some(c) if c <= MAX_PARAMETERS => Ok(()),
+        _ => Err(SpecError::InvalidParams {
+            place: place.to_string(),
+            kind: kind.to_string(),
+            message: format!(
+                "a table of {rows} × {cols} ({what}) is too large: it exceeds the limit of {MAX_PARAMETERS} parameters per component; use a smaller space or fewer options, or features (e.g. `fourier`) with a softmax or linear component instead of a table"
+            ),
+        }
+        .into()),
+    }
+}
+
 /// The size n of a component's `Discrete(n)` input node, or a spec error naming the node.
 pub fn discrete_input(ctx: &ComponentContext, what: &str) -> Result<usize> {
     match ctx.input_space {
@@ -17,24 +38,6 @@ pub fn discrete_input(ctx: &ComponentContext, what: &str) -> Result<usize> {
                 other.describe()
             ),
         }
-        .into()),
-    }
-}
-
-/// The most entries a component's table may hold (2^27 numbers, 1 GiB): a larger one cannot be
-/// what was meant, and allocating it would abort the program instead of reporting an error.
-pub const MAX_TABLE_ENTRIES: usize = 1 << 27;
-
-/// Refuses a table of `rows × cols` entries larger than [`MAX_TABLE_ENTRIES`], naming the place.
-pub fn check_table_size(place: &str, what: &str, rows: usize, cols: usize) -> Result<()> {
-    match rows.checked_mul(cols) {
-        Some(n) if n <= MAX_TABLE_ENTRIES => Ok(()),
-        _ => Err(SpecError::invalid(
-            place,
-            format!(
-                "a {what} of {rows} × {cols} entries is too large (at most {MAX_TABLE_ENTRIES}); check the space's size, or use features (e.g. `fourier`) with a softmax or linear component instead of a table"
-            ),
-        )
         .into()),
     }
 }

@@ -15,11 +15,7 @@ use crate::graph::{FeatureGraph, FeatureSet, NodeRef, STATE};
 use crate::io::{Overwrite, read_text, write_atomic};
 use crate::registry::{Registry, split_kind};
 use crate::space::Space;
-use crate::spec::{EmSpec, InitSpec, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
-
-/// The most options a model may have: more cannot be what was meant, and building them would
-/// exhaust the memory instead of reporting an error.
-pub const MAX_OPTIONS: usize = 1 << 16;
+use crate::spec::{EmSpec, InitSpec, MAX_OPTIONS, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
 
 /// A component bound to the feature node it reads.
 #[derive(Debug)]
@@ -137,7 +133,7 @@ impl OptionModel {
             return Err(SpecError::invalid(
                 "options",
                 format!(
-                    "{} options: at most {MAX_OPTIONS} are supported (the paper uses 2 to 8)",
+                    "{} options exceed the limit of {MAX_OPTIONS} (the paper uses 2 to 8)",
                     spec.options
                 ),
             )

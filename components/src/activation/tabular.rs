@@ -17,7 +17,7 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 
 use crate::util::{
-    check_pseudo_count, check_table, check_table_size, discrete_input, ln, set_table, state_indices,
+    check_pseudo_count, check_size, check_table, discrete_input, ln, set_table, state_indices,
 };
 
 const PLACE: &str = "tabular activation";
@@ -60,8 +60,14 @@ impl TabularActivation {
     pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
         let s: Settings = params.parse()?;
         let n = discrete_input(ctx, "tabular activation")?;
+        check_size(
+            &ctx.place,
+            params.kind(),
+            "states × options",
+            n,
+            ctx.options,
+        )?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
-        check_table_size(&ctx.place, "tabular activation", n, ctx.options)?;
         let mut a = TabularActivation::uniform(n, ctx.options, s.pseudo_count);
         if let Some(p) = s.probs {
             check_table(&ctx.place, params.kind(), &p, n, ctx.options)?;

@@ -31,7 +31,7 @@ impl TabularFeatures {
         let _: Settings = params.parse()?;
         match ctx.input_space {
             Space::Discrete { n } => {
-                crate::util::check_table_size(&ctx.place, "one-hot encoding", 1, n)?;
+                crate::util::check_size(&ctx.place, params.kind(), "one-hot columns", 1, n)?;
                 Ok(Box::new(TabularFeatures::new(n)))
             }
             ref other => Err(SpecError::SpaceMismatch {

@@ -76,8 +76,8 @@ impl CategoricalSubPolicy {
                 .into());
             }
         };
+        crate::util::check_size(&ctx.place, params.kind(), "actions", 1, m)?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
-        crate::util::check_table_size(&ctx.place, "categorical sub-policy", 1, m)?;
         let mut c = CategoricalSubPolicy::uniform(m, ctx.input_space.dim(), s.pseudo_count);
         if let Some(p) = s.probs {
             let table = vec![p];

@@ -22,7 +22,7 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 
 use crate::util::{
-    check_pseudo_count, check_table, check_table_size, discrete_input, ln, set_table, state_indices,
+    check_pseudo_count, check_size, check_table, discrete_input, ln, set_table, state_indices,
 };
 
 const PLACE: &str = "tabular sub-policy";
@@ -78,8 +78,8 @@ impl TabularSubPolicy {
                 .into());
             }
         };
+        check_size(&ctx.place, params.kind(), "states × actions", n, m)?;
         check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
-        check_table_size(&ctx.place, "tabular sub-policy", n, m)?;
         let mut p = TabularSubPolicy::uniform(n, m, s.pseudo_count);
         if let Some(table) = s.probs {
             check_table(&ctx.place, params.kind(), &table, n, m)?;
