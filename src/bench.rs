@@ -271,7 +271,7 @@ fn rss_kib(field: &str) -> Option<f64> {
         .ok()
 }
 
-/// The probe run by [`estep_memory`] in its own process: prints JSON.
+/// The probe run by the `estep_memory` benchmark in its own process: prints JSON.
 pub fn memory_probe() -> Result<Value> {
     let (t, k) = (1_000_000usize, 20usize);
     let tables = random_tables(t, k, 1);

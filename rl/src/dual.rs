@@ -103,7 +103,7 @@ pub struct DualValue {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DualSolver {
-    /// Damped Newton over (η, [ξ,] v) with the exact Hessian ([`crate::optim::newton`]); the
+    /// Damped Newton over (η, \[ξ,\] v) with the exact Hessian ([`crate::optim::newton`]); the
     /// default: it converges in a few dozen steps where L-BFGS stalls on ill-conditioned features.
     #[default]
     Newton,
@@ -703,7 +703,7 @@ impl HiRepsProblem<'_> {
         (value, grad, Some(h))
     }
 
-    /// Newton on (η, [ξ,] v) from `x0` (natural variables), within the bounds of η and ξ.
+    /// Newton on (η, \[ξ,\] v) from `x0` (natural variables), within the bounds of η and ξ.
     fn newton_solve(
         &self,
         x0: &[f64],
