@@ -183,6 +183,31 @@ fn without_ridge_the_residuals_are_weighted_orthogonal_to_the_features() {
     );
 }
 
+/// The objective a fit reports is Σ w̃_t log N(a_t; W φ_t, Σ) of the fitted parameters, computed
+/// here by summing the fitted model's own log-densities — with and without the variance floor,
+/// full and diagonal.
+#[test]
+fn the_reported_objective_is_the_weighted_log_density_of_the_fit() {
+    let c = wls_case(5);
+    let w = normalized(&c.w, c.mass);
+    let actions = Actions::Continuous(c.actions.clone());
+    for kind in [CovarianceKind::Full, CovarianceKind::Diagonal] {
+        for min_std in [1e-3, 2.0] {
+            let mut g = LinearGaussian::new(2, c.phi.ncols(), kind, 1e-6, min_std, 1.0);
+            let report = g
+                .fit(&c.phi, &actions, SampleWeights::with_mass(&c.w, c.mass))
+                .unwrap();
+            let lp = g.log_prob(&c.phi, &actions).unwrap();
+            let expected: f64 = lp.iter().zip(&w).map(|(l, w)| l * w).sum();
+            let got = report.objective.unwrap();
+            assert!(
+                (got - expected).abs() < 1e-10 * expected.abs().max(1.0),
+                "{kind:?}, min_std {min_std}: reported {got}, summed {expected}"
+            );
+        }
+    }
+}
+
 #[test]
 fn the_variance_floor_raises_only_the_small_eigenvalues() {
     let c = wls_case(3);

@@ -35,6 +35,9 @@
 //! the cross-entropy then exceeds κ, re-solve with ξ = e^ζ free, from the first solution.
 
 use nalgebra::{DMatrix, DVector};
+// exp of a log-sum-exp term shifted by its maximum (argument ≤ 0): the vectorisable exp of the
+// E-step, relative error ≤ 2e-16.
+use optinf_framework::em::fastexp::exp_neg;
 
 use serde::{Deserialize, Serialize};
 
@@ -216,7 +219,7 @@ impl RepsProblem<'_> {
         let delta = bellman_errors(self.rewards, self.dphi, v);
         let ell: Vec<f64> = delta.iter().map(|d| d / eta).collect();
         let m = ell.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let s: f64 = ell.iter().map(|l| (l - m).exp()).sum();
+        let s: f64 = ell.iter().map(|l| exp_neg(l - m)).sum();
         (delta, ell, m, s)
     }
 
@@ -225,7 +228,7 @@ impl RepsProblem<'_> {
         let n = self.rewards.len() as f64;
         let (delta, ell, m, s) = self.exponents(eta, v);
         let l = m + (s / n).ln();
-        let w: Vec<f64> = ell.iter().map(|l| (l - m).exp() / s).collect();
+        let w: Vec<f64> = ell.iter().map(|l| exp_neg(l - m) / s).collect();
         let wd: f64 = w.iter().zip(&delta).map(|(w, d)| w * d).sum();
         let mut d_v = weighted_feature_sum(self.dphi, &w);
         let mut reg = 0.0;
@@ -246,7 +249,7 @@ impl RepsProblem<'_> {
         let n = self.rewards.len() as f64;
         let (_, ell, m, s) = self.exponents(eta, v);
         let log_weights: Vec<f64> = ell.iter().map(|l| l - m).collect();
-        let normalized: Vec<f64> = log_weights.iter().map(|l| l.exp() / s).collect();
+        let normalized: Vec<f64> = log_weights.iter().map(|l| exp_neg(*l) / s).collect();
         let kl = normalized
             .iter()
             .filter(|w| **w > 0.0)
@@ -459,7 +462,7 @@ impl HiRepsProblem<'_> {
             for o in 0..k {
                 let l = ell[(i, o)];
                 if l > f64::NEG_INFINITY {
-                    s += (l - m).exp();
+                    s += exp_neg(l - m);
                 }
             }
         }
@@ -496,7 +499,7 @@ impl HiRepsProblem<'_> {
                 if lam == f64::NEG_INFINITY {
                     continue;
                 }
-                let e = (delta[i] / eta + power * lam - m).exp();
+                let e = exp_neg(delta[i] / eta + power * lam - m);
                 s += e;
                 wd += e * (delta[i] + xi * lam);
                 wl += e * lam;
@@ -535,7 +538,7 @@ impl HiRepsProblem<'_> {
             let rs: f64 = (0..k)
                 .map(|o| e.ell[(i, o)])
                 .filter(|l| *l > f64::NEG_INFINITY)
-                .map(|l| (l - rm).exp())
+                .map(|l| exp_neg(l - rm))
                 .sum();
             log_weights.push(rm - e.m + rs.ln());
             let mut h = 0.0;
@@ -543,7 +546,7 @@ impl HiRepsProblem<'_> {
             for o in 0..k {
                 let lo = e.ell[(i, o)];
                 if lo > f64::NEG_INFINITY {
-                    let w = (lo - e.m).exp() / e.s;
+                    let w = exp_neg(lo - e.m) / e.s;
                     normalized[(i, o)] = w;
                     let lam = self.log_resp[(i, o)];
                     wi += w;
@@ -552,7 +555,7 @@ impl HiRepsProblem<'_> {
                     }
                     ce -= w * lam;
                     // Sharpened responsibility p_new(o|i) = exp(ℓ_io − ℓ_i·max) / rs.
-                    let p = (lo - rm).exp() / rs;
+                    let p = exp_neg(lo - rm) / rs;
                     if p > 0.0 {
                         h -= p * p.ln();
                     }
@@ -624,7 +627,7 @@ impl HiRepsProblem<'_> {
                     continue;
                 }
                 let a = delta[i] + xi * lam;
-                let e = (delta[i] / eta + power * lam - m).exp();
+                let e = exp_neg(delta[i] / eta + power * lam - m);
                 s += e;
                 ea += e * a;
                 el += e * lam;

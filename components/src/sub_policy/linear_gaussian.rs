@@ -517,13 +517,20 @@ impl SubPolicy for LinearGaussian {
             rw.row_mut(t).scale_mut(*wt);
         }
         let scatter = (r.transpose() * rw) / total;
-        let (cov, raised) = self.floored(scatter)?;
+        let (cov, raised) = self.floored(scatter.clone())?;
         let mut next = self.clone();
         next.weights = wt.transpose();
         next.set_cov(cov)?;
         *self = next;
-        let lp = self.log_prob(phi, actions)?;
-        let objective = lp.iter().zip(&w).map(|(l, w)| l * w).sum();
+        // Σ_t w_t log N(a_t; W φ_t, Σ) = −½ Σw (tr(Σ⁻¹ S) + log|2πΣ|) with S the weighted scatter
+        // of the same residuals: the same number as summing `log_prob`, without a second pass
+        // over the T samples (tr(Σ⁻¹ S) = tr(L⁻¹ S L⁻ᵀ), Σ = L Lᵀ).
+        let whitened = self
+            .chol
+            .solve_lower_triangular(&scatter)
+            .and_then(|z| self.chol.solve_lower_triangular(&z.transpose()))
+            .ok_or_else(|| Error::numerical(PLACE, "singular covariance factor"))?;
+        let objective = -0.5 * total * (whitened.trace() + self.log_norm);
         let notes = if raised > 0 {
             vec![FitNote::VarianceAtFloor {
                 raised,
