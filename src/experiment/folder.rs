@@ -3,7 +3,6 @@
 //! and every file is written atomically.
 
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use optinf_framework::error::{Error, Result};
@@ -107,22 +106,14 @@ impl RunFolder {
         Ok(p)
     }
 
-    /// Appends JSON lines to `rel` (one flushed write per call).
-    pub fn append_lines(&self, rel: &str, lines: &[serde_json::Value]) -> Result<()> {
-        let p = self.path(rel);
-        let mut f = fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&p)
-            .map_err(|e| Error::io(&p, e))?;
+    /// Writes JSON lines to `rel`, atomically (a temporary file, then a rename).
+    pub fn write_lines(&self, rel: &str, lines: &[serde_json::Value]) -> Result<PathBuf> {
         let mut buf = String::new();
         for l in lines {
             buf.push_str(&l.to_string());
             buf.push('\n');
         }
-        f.write_all(buf.as_bytes())
-            .and_then(|_| f.sync_data())
-            .map_err(|e| Error::io(&p, e))
+        self.write_text(rel, &buf)
     }
 }
 

@@ -257,11 +257,7 @@ pub fn run(path: &Path, options: &RunOptions) -> Result<RunReport> {
     bar.finish_and_clear();
     // Every job is finished and saved: the checkpoints of interrupted ones are spent.
     let _ = std::fs::remove_dir_all(folder.path("checkpoints"));
-    let metrics = folder.path("metrics.jsonl");
-    if metrics.exists() {
-        std::fs::remove_file(&metrics).map_err(|e| Error::io(&metrics, e))?;
-    }
-    folder.append_lines("metrics.jsonl", &lines)?;
+    folder.write_lines("metrics.jsonl", &lines)?;
     let seconds = start.elapsed().as_secs_f64();
     let mut summary = summary;
     summary["name"] = json!(spec.name);
