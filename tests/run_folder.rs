@@ -189,6 +189,24 @@ fn an_interrupted_run_resumes_to_the_uninterrupted_result() {
     assert!(!cut.join("checkpoints").exists());
     assert_same_results(&whole, &cut);
 
+    // Resuming a finished folder reads every saved job back and gives the same results.
+    let again = run(&spec, &cut, &["--resume"], 1);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_same_results(&whole, &cut);
+    // A damaged job record is a typed error naming the field, not a job read as empty.
+    let job = cut.join(&files(&cut, "jobs")[0]);
+    let mut record = read_json(&job);
+    record.as_object_mut().unwrap().remove("iterations");
+    std::fs::write(&job, record.to_string()).unwrap();
+    let damaged = run(&spec, &cut, &["--resume"], 1);
+    assert!(!damaged.status.success());
+    let err = String::from_utf8_lossy(&damaged.stderr);
+    assert!(err.contains("`iterations` is missing"), "{err}");
+
     // Resuming with another spec is refused.
     let other_dir = dir.join("other");
     std::fs::create_dir_all(&other_dir).unwrap();

@@ -95,13 +95,7 @@ pub fn run(
         "restart_log_likelihoods": fitted.log_likelihoods,
     });
     if !outcome.warnings.is_empty() {
-        summary["warnings"] = json!(
-            outcome
-                .warnings
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-        );
+        summary["warnings"] = json!(outcome.warning_messages());
     }
     model.set_fitted(summary);
     model.save(out, overwrite(force))?;

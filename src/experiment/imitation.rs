@@ -12,6 +12,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use super::evaluate::{Evaluation, evaluate};
+use super::saved::SavedJob;
 use super::spec::{DataSource, ExperimentSpec};
 
 /// One (variant, seed) job's results.
@@ -62,26 +63,17 @@ impl JobResult {
 
     /// A result written by [`JobResult::to_json`].
     pub fn from_json(v: &Value) -> Result<Self> {
-        let bad = |what: &str, e: String| Error::input("saved job", format!("{what}: {e}"));
-        let rollouts = match v["rollouts"].as_str() {
-            Some(text) => Dataset::from_json_str(text, "saved job rollouts")?.into_trajectories(),
-            None => Vec::new(),
-        };
+        let job = SavedJob(v);
         Ok(JobResult {
-            variant: v["variant"].as_str().unwrap_or_default().to_string(),
-            seed: v["seed"].as_u64().unwrap_or(0),
-            history: serde_json::from_value(v["history"].clone())
-                .map_err(|e| bad("history", e.to_string()))?,
-            converged: v["converged"].as_bool().unwrap_or(false),
-            model: v["model"].as_str().unwrap_or_default().to_string(),
-            demonstrations: Dataset::from_json_str(
-                v["demonstrations"].as_str().unwrap_or_default(),
-                "saved job demonstrations",
-            )?,
-            rollouts,
-            evaluation: serde_json::from_value(v["evaluation"].clone())
-                .map_err(|e| bad("evaluation", e.to_string()))?,
-            seconds: v["seconds"].as_f64().unwrap_or(0.0),
+            variant: job.field("variant")?,
+            seed: job.field("seed")?,
+            history: job.field("history")?,
+            converged: job.field("converged")?,
+            model: job.field("model")?,
+            demonstrations: job.dataset("demonstrations")?,
+            rollouts: job.rollouts()?,
+            evaluation: job.field("evaluation")?,
+            seconds: job.field("seconds")?,
         })
     }
 }
@@ -251,13 +243,7 @@ pub fn run_job(
         "restart_log_likelihoods": fitted.log_likelihoods,
     });
     if !outcome.warnings.is_empty() {
-        summary["warnings"] = json!(
-            outcome
-                .warnings
-                .iter()
-                .map(ToString::to_string)
-                .collect::<Vec<_>>()
-        );
+        summary["warnings"] = json!(outcome.warning_messages());
     }
     model.set_fitted(summary);
     let (evaluation, rollouts) = evaluate(

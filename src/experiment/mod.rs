@@ -10,6 +10,7 @@ pub mod pendulum_plots;
 pub mod reinforcement;
 pub mod report;
 pub mod rl_plots;
+pub mod saved;
 pub mod spec;
 
 use std::path::{Path, PathBuf};

@@ -14,6 +14,7 @@ use serde_json::{Value, json};
 
 use super::evaluate::{Evaluation, evaluate};
 use super::imitation::build_environment;
+use super::saved::SavedJob;
 use super::spec::ExperimentSpec;
 
 /// One (variant, seed) job's results.
@@ -67,26 +68,18 @@ impl RlJobResult {
 
     /// A result written by [`RlJobResult::to_json`].
     pub fn from_json(v: &Value) -> Result<Self> {
-        let bad = |what: &str, e: String| Error::input("saved job", format!("{what}: {e}"));
-        let rollouts = match v["rollouts"].as_str() {
-            Some(text) => Dataset::from_json_str(text, "saved job rollouts")?.into_trajectories(),
-            None => Vec::new(),
-        };
+        let job = SavedJob(v);
         Ok(RlJobResult {
-            variant: v["variant"].as_str().unwrap_or_default().to_string(),
-            seed: v["seed"].as_u64().unwrap_or(0),
-            iterations: serde_json::from_value(v["iterations"].clone())
-                .map_err(|e| bad("iterations", e.to_string()))?,
-            model: v["model"].as_str().unwrap_or_default().to_string(),
-            evaluation: serde_json::from_value(v["evaluation"].clone())
-                .map_err(|e| bad("evaluation", e.to_string()))?,
-            rollouts,
-            optimal_steps: v["optimal_steps"].as_f64(),
-            observation_space: serde_json::from_value(v["observation_space"].clone())
-                .map_err(|e| bad("observation_space", e.to_string()))?,
-            action_space: serde_json::from_value(v["action_space"].clone())
-                .map_err(|e| bad("action_space", e.to_string()))?,
-            seconds: v["seconds"].as_f64().unwrap_or(0.0),
+            variant: job.field("variant")?,
+            seed: job.field("seed")?,
+            iterations: job.field("iterations")?,
+            model: job.field("model")?,
+            evaluation: job.field("evaluation")?,
+            rollouts: job.rollouts()?,
+            optimal_steps: job.field("optimal_steps")?,
+            observation_space: job.field("observation_space")?,
+            action_space: job.field("action_space")?,
+            seconds: job.field("seconds")?,
         })
     }
 }

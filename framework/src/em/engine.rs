@@ -73,6 +73,11 @@ pub struct EmOutcome {
 }
 
 impl EmOutcome {
+    /// The warnings as the messages printed and saved with a fitted model.
+    pub fn warning_messages(&self) -> Vec<String> {
+        self.warnings.iter().map(ToString::to_string).collect()
+    }
+
     /// The log-likelihood of the returned parameters.
     pub fn log_likelihood(&self) -> f64 {
         self.history.last().map_or(f64::NAN, |r| r.log_likelihood)
