@@ -10,7 +10,8 @@ use nalgebra::DMatrix;
 use optinf_framework::component::SampleWeights;
 use optinf_framework::data::{Action, Actions, Dataset, Trajectory};
 use optinf_framework::em::{
-    OptionTables, PreparedData, e_step, forward_backward, initialize, m_step, posteriors,
+    OptionTables, Posterior, PreparedData, e_step, forward_backward, forward_backward_into,
+    initialize, m_step, posteriors,
 };
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Error, Result};
@@ -156,9 +157,10 @@ pub fn random_tables(t_len: usize, k: usize, seed: u64) -> OptionTables {
         .unwrap_or_else(|e| unreachable!("random tables: {e}"))
 }
 
-/// Bytes an E-step moves per (step, option) in our traffic model: the three tables read in the
-/// forward and the backward pass (2 × 3 × 8), the posterior row written forward (16) and read and
-/// written backward (32).
+/// Bytes an E-step moves per (step, option) in our traffic model: the three tables read by the
+/// forward pass (3 × 8), the termination table read again by the backward pass (8), the
+/// posterior row written forward (16, and 16 more read for ownership of the cache line) and read
+/// and written backward (32).
 pub const ESTEP_BYTES_PER_CELL: f64 = 96.0;
 
 fn memcpy(opts: &BenchOptions) -> Result<Figure> {
@@ -208,11 +210,16 @@ fn estep(
             } else {
                 21
             };
+            // The posterior is reused from call to call, as the EM loop reuses it.
+            let mut post = Posterior::default();
             let mut f = measure(
                 &name,
                 reps,
                 || (),
-                |_| forward_backward(tables.as_ref()).map_err(Error::from),
+                |_| {
+                    forward_backward_into(tables.as_ref(), &mut post)?;
+                    Ok(post.log_likelihood())
+                },
             )?;
             let cells = (t * k) as f64;
             f.work = Some((t as f64, "steps"));

@@ -255,10 +255,10 @@ impl Trajectory {
         if self.actions.len() != t {
             return Err(mismatch("actions", self.actions.len()));
         }
-        if let Some(r) = &self.rewards {
-            if r.len() != t {
-                return Err(mismatch("rewards", r.len()));
-            }
+        if let Some(r) = &self.rewards
+            && r.len() != t
+        {
+            return Err(mismatch("rewards", r.len()));
         }
         if let Some(l) = &self.latent {
             if l.options.len() != t {

@@ -139,23 +139,21 @@ impl OptionModel {
             )
             .into());
         }
-        if let Some(f) = &spec.format {
-            if f != MODEL_FORMAT {
-                return Err(SpecError::invalid(
-                    "format",
-                    format!("\"{f}\" is not \"{MODEL_FORMAT}\""),
-                )
-                .into());
-            }
+        if let Some(f) = &spec.format
+            && f != MODEL_FORMAT
+        {
+            return Err(
+                SpecError::invalid("format", format!("\"{f}\" is not \"{MODEL_FORMAT}\"")).into(),
+            );
         }
-        if let Some(v) = spec.version {
-            if v != MODEL_VERSION {
-                return Err(SpecError::invalid(
+        if let Some(v) = spec.version
+            && v != MODEL_VERSION
+        {
+            return Err(SpecError::invalid(
                     "version",
                     format!("saved-model version {v} is not supported by this build (it reads version {MODEL_VERSION})"),
                 )
                 .into());
-            }
         }
         spec.em.validate()?;
         spec.init.validate()?;

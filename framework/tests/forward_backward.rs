@@ -3,7 +3,10 @@
 
 #![allow(clippy::unwrap_used)]
 
-use optinf_framework::em::{OptionTables, forward_backward, viterbi};
+use optinf_framework::em::forward_backward::forward_backward_portable;
+use optinf_framework::em::{
+    OptionTables, Posterior, forward_backward, forward_backward_into, viterbi,
+};
 use optinf_framework::rng::seeded;
 use rand::{Rng, RngExt};
 
@@ -83,6 +86,40 @@ fn all_paths(t_len: usize, k: usize) -> Vec<(Vec<usize>, Vec<bool>)> {
     out
 }
 
+/// log p(τ) and every γ_t(o, b) of the forward–backward recursion equal the brute-force
+/// enumeration over all paths within 1e-10.
+fn check_against_brute_force(case: usize, tab: &OptionTables) {
+    let (t_len, k) = (tab.steps(), tab.options());
+    let mut z = 0.0;
+    let mut gamma = vec![0.0; t_len * 2 * k];
+    for (options, terms) in all_paths(t_len, k) {
+        let p = path_prob(tab, &options, &terms);
+        z += p;
+        for t in 0..t_len {
+            gamma[t * 2 * k + usize::from(terms[t]) * k + options[t]] += p;
+        }
+    }
+    let post = forward_backward(tab.as_ref()).unwrap();
+    assert!(
+        (post.log_likelihood() - z.ln()).abs() < 1e-10,
+        "case {case}: log p {} vs brute force {}",
+        post.log_likelihood(),
+        z.ln()
+    );
+    for t in 0..t_len {
+        for o in 0..k {
+            for b in [false, true] {
+                let exact = gamma[t * 2 * k + usize::from(b) * k + o] / z;
+                let got = post.gamma(t, o, b);
+                assert!(
+                    (got - exact).abs() < 1e-10,
+                    "case {case} (T = {t_len}, K = {k}) t {t} o {o} b {b}: {got} vs {exact}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn posteriors_equal_brute_force_enumeration_on_random_models() {
     let mut rng = seeded(11, 0);
@@ -92,37 +129,66 @@ fn posteriors_equal_brute_force_enumeration_on_random_models() {
         let k = 1 + (case / 6) % 3;
         let edge = if case % 4 == 0 { 0.3 } else { 0.0 };
         let tab = random_tables(&mut rng, t_len, k, edge, 3.0);
-        let mut z = 0.0;
-        let mut gamma = vec![0.0; t_len * 2 * k];
-        for (options, terms) in all_paths(t_len, k) {
-            let p = path_prob(&tab, &options, &terms);
-            z += p;
-            for t in 0..t_len {
-                gamma[t * 2 * k + usize::from(terms[t]) * k + options[t]] += p;
-            }
-        }
-        let post = forward_backward(tab.as_ref()).unwrap();
-        assert!(
-            (post.log_likelihood() - z.ln()).abs() < 1e-10,
-            "case {case}: log p {} vs brute force {}",
-            post.log_likelihood(),
-            z.ln()
-        );
-        for t in 0..t_len {
-            for o in 0..k {
-                for b in [false, true] {
-                    let exact = gamma[t * 2 * k + usize::from(b) * k + o] / z;
-                    let got = post.gamma(t, o, b);
-                    assert!(
-                        (got - exact).abs() < 1e-10,
-                        "case {case} t {t} o {o} b {b}: {got} vs {exact}"
-                    );
-                }
-            }
-        }
+        check_against_brute_force(case, &tab);
         cases += 1;
     }
     assert!(cases >= 200);
+}
+
+/// K ≥ 4 runs the recursion four options per vector operation (and K mod 4 options as scalars):
+/// the same exact reference for K = 4, 5, 7 and 8.
+#[test]
+fn vector_lanes_equal_brute_force_enumeration() {
+    let mut rng = seeded(12, 0);
+    for case in 0..48 {
+        let k = [4, 5, 7, 8][case % 4];
+        let t_len = 1 + (case / 4) % if k > 5 { 3 } else { 4 };
+        let edge = if case % 3 == 0 { 0.3 } else { 0.0 };
+        let tab = random_tables(&mut rng, t_len, k, edge, 3.0);
+        check_against_brute_force(case, &tab);
+    }
+}
+
+/// The AVX2 + FMA recursion and the portable one give the same bits (results never depend on
+/// the CPU), for every K mod 4 and with exact 0/1 terminations.
+#[test]
+fn vector_and_portable_recursions_agree_bit_for_bit() {
+    let mut rng = seeded(15, 0);
+    for (case, k) in [1, 2, 3, 4, 5, 6, 7, 8, 13, 20, 50].into_iter().enumerate() {
+        let tab = random_tables(&mut rng, 400, k, 0.1, 30.0);
+        let fast = forward_backward(tab.as_ref()).unwrap();
+        let mut portable = Posterior::default();
+        forward_backward_portable(tab.as_ref(), &mut portable).unwrap();
+        assert_eq!(
+            fast.log_likelihood().to_bits(),
+            portable.log_likelihood().to_bits(),
+            "case {case} (K = {k})"
+        );
+        let same = fast
+            .raw()
+            .iter()
+            .zip(portable.raw())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+        assert!(same, "case {case} (K = {k}): γ differs");
+    }
+}
+
+/// A posterior reused for trajectories of other lengths and option counts (as the EM loop
+/// reuses them) holds exactly what a new one would.
+#[test]
+fn a_reused_posterior_equals_a_new_one() {
+    let mut rng = seeded(16, 0);
+    let mut reused = Posterior::default();
+    for (t_len, k) in [(50, 8), (10, 8), (200, 3), (200, 3), (7, 20), (60, 5)] {
+        let tab = random_tables(&mut rng, t_len, k, 0.1, 4.0);
+        forward_backward_into(tab.as_ref(), &mut reused).unwrap();
+        assert_eq!(
+            reused,
+            forward_backward(tab.as_ref()).unwrap(),
+            "T = {t_len}, K = {k}"
+        );
+        assert_eq!(reused.raw().len(), t_len * 2 * k);
+    }
 }
 
 #[test]
@@ -205,7 +271,7 @@ fn expanded_hmm_log_likelihood(tab: &OptionTables) -> f64 {
 fn log_likelihood_equals_expanded_hmm_forward_pass() {
     let mut rng = seeded(13, 0);
     for case in 0..30 {
-        let k = 1 + case % 4;
+        let k = 1 + case % 10;
         let tab = random_tables(&mut rng, 500, k, 0.05, 2.0);
         let got = forward_backward(tab.as_ref()).unwrap().log_likelihood();
         let want = expanded_hmm_log_likelihood(&tab);

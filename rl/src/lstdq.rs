@@ -311,10 +311,10 @@ pub fn solve_dense(a: DMatrix<f64>, b: &DVector<f64>) -> DVector<f64> {
         return DVector::zeros(a.ncols());
     }
     let lu = a.clone().lu();
-    if let Some(x) = lu.solve(b) {
-        if x.iter().all(|v| v.is_finite()) {
-            return x;
-        }
+    if let Some(x) = lu.solve(b)
+        && x.iter().all(|v| v.is_finite())
+    {
+        return x;
     }
     let svd = a.svd(true, true);
     let tol = f64::EPSILON * svd.singular_values.max() * b.len() as f64;

@@ -72,16 +72,14 @@ pub fn read_spec(path: &Path, quick: bool) -> Result<(ExperimentSpec, Value)> {
 pub fn parse_spec_str(text: &str, place: &str, quick: bool) -> Result<(ExperimentSpec, Value)> {
     let place = place.to_string();
     let mut value: Value = serde_json::from_str(text).map_err(|e| Error::json(&place, &e))?;
-    if quick {
-        if let Some(patch) = value.get("quick").cloned() {
-            merge_patch(&mut value, &patch);
-            if let Some(name) = value
-                .get("name")
-                .and_then(Value::as_str)
-                .map(|n| format!("{n}-quick"))
-            {
-                value["name"] = json!(name);
-            }
+    if quick && let Some(patch) = value.get("quick").cloned() {
+        merge_patch(&mut value, &patch);
+        if let Some(name) = value
+            .get("name")
+            .and_then(Value::as_str)
+            .map(|n| format!("{n}-quick"))
+        {
+            value["name"] = json!(name);
         }
     }
     let spec = parse_spec(&value, &place)?;

@@ -254,50 +254,48 @@ pub fn pendulum(folder: &RunFolder, registry: &optinf_framework::Registry) -> Re
         Overwrite::Replace,
     )?);
 
-    if let Some(r) = rollouts.as_ref().and_then(|d| d.trajectories().first()) {
-        if let Some(lat) = r.latent() {
-            let angle: Vec<f64> = (0..r.len())
-                .map(|i| {
-                    theta_omega(&[r.states()[(i, 0)], r.states()[(i, 1)], r.states()[(i, 2)]]).0
-                })
-                .collect();
-            // A segment that crosses θ = ±π (the wrap) is not drawn.
-            let mut series: Vec<Series> = (1..r.len())
-                .filter(|i| (angle[*i] - angle[i - 1]).abs() < std::f64::consts::PI)
-                .map(|i| Series {
-                    label: String::new(),
-                    points: vec![((i - 1) as f64, angle[i - 1]), (i as f64, angle[i])],
-                    color: palette(lat.options[i]),
-                    markers: false,
-                })
-                .collect();
-            for o in 0..k {
-                series.push(Series {
-                    label: format!("option {}", o + 1),
-                    points: Vec::new(),
-                    color: palette(o),
-                    markers: false,
-                });
-            }
-            files.extend(draw(
-                &folder.path("plots/rollout"),
-                &[Panel {
-                    frame: Frame {
-                        title: format!(
-                            "one rollout coloured by the active option ({variant}, seed {seed})"
-                        ),
-                        x_label: "control step".into(),
-                        y_label: "θ (rad, 0 = upright)".into(),
-                        x: (0.0, r.len() as f64),
-                        y: (-3.3, 3.3),
-                    },
-                    cells: Vec::new(),
-                    series,
-                }],
-                (720, 420),
-                Overwrite::Replace,
-            )?);
+    if let Some(r) = rollouts.as_ref().and_then(|d| d.trajectories().first())
+        && let Some(lat) = r.latent()
+    {
+        let angle: Vec<f64> = (0..r.len())
+            .map(|i| theta_omega(&[r.states()[(i, 0)], r.states()[(i, 1)], r.states()[(i, 2)]]).0)
+            .collect();
+        // A segment that crosses θ = ±π (the wrap) is not drawn.
+        let mut series: Vec<Series> = (1..r.len())
+            .filter(|i| (angle[*i] - angle[i - 1]).abs() < std::f64::consts::PI)
+            .map(|i| Series {
+                label: String::new(),
+                points: vec![((i - 1) as f64, angle[i - 1]), (i as f64, angle[i])],
+                color: palette(lat.options[i]),
+                markers: false,
+            })
+            .collect();
+        for o in 0..k {
+            series.push(Series {
+                label: format!("option {}", o + 1),
+                points: Vec::new(),
+                color: palette(o),
+                markers: false,
+            });
         }
+        files.extend(draw(
+            &folder.path("plots/rollout"),
+            &[Panel {
+                frame: Frame {
+                    title: format!(
+                        "one rollout coloured by the active option ({variant}, seed {seed})"
+                    ),
+                    x_label: "control step".into(),
+                    y_label: "θ (rad, 0 = upright)".into(),
+                    x: (0.0, r.len() as f64),
+                    y: (-3.3, 3.3),
+                },
+                cells: Vec::new(),
+                series,
+            }],
+            (720, 420),
+            Overwrite::Replace,
+        )?);
     }
     Ok(files)
 }

@@ -179,20 +179,20 @@ pub fn grid_options(
     let rollouts = folder.path(&format!("rollouts/{variant}/seed-{seed}.json"));
     if rollouts.exists() {
         let d = Dataset::read(&rollouts)?;
-        if let Some(t) = d.trajectories().first() {
-            if let Some(lat) = t.latent() {
-                for o in 0..k {
-                    let pts: Vec<(f64, f64)> = (0..t.len())
-                        .filter(|i| lat.options[*i] == o)
-                        .map(|i| xy(t.states()[(i, 0)] as usize))
-                        .collect();
-                    series.push(Series {
-                        label: format!("option {} active", o + 1),
-                        points: pts,
-                        color: palette(o),
-                        markers: true,
-                    });
-                }
+        if let Some(t) = d.trajectories().first()
+            && let Some(lat) = t.latent()
+        {
+            for o in 0..k {
+                let pts: Vec<(f64, f64)> = (0..t.len())
+                    .filter(|i| lat.options[*i] == o)
+                    .map(|i| xy(t.states()[(i, 0)] as usize))
+                    .collect();
+                series.push(Series {
+                    label: format!("option {} active", o + 1),
+                    points: pts,
+                    color: palette(o),
+                    markers: true,
+                });
             }
         }
     }

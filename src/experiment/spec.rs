@@ -471,18 +471,18 @@ impl ExperimentSpec {
                 )
                 .into());
             }
-            if let Some(l) = &s.labels {
-                if l.len() != s.values.len() {
-                    return Err(SpecError::invalid(
-                        format!("sweep {}", s.name),
-                        format!(
-                            "{} labels for {} values; give one label per value",
-                            l.len(),
-                            s.values.len()
-                        ),
-                    )
-                    .into());
-                }
+            if let Some(l) = &s.labels
+                && l.len() != s.values.len()
+            {
+                return Err(SpecError::invalid(
+                    format!("sweep {}", s.name),
+                    format!(
+                        "{} labels for {} values; give one label per value",
+                        l.len(),
+                        s.values.len()
+                    ),
+                )
+                .into());
             }
         }
         Ok(())

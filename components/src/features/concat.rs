@@ -53,16 +53,15 @@ impl FeatureMap for ConcatFeatures {
 
     fn transform(&self, input: &DMatrix<f64>) -> Result<DMatrix<f64>> {
         check_input(&self.place, input, self.input_dim())?;
-        if let Space::Discrete { n } = self.space {
-            if let Some(t) = input
+        if let Space::Discrete { n } = self.space
+            && let Some(t) = input
                 .iter()
                 .position(|v| *v < 0.0 || v.fract() != 0.0 || *v >= n as f64)
-            {
-                return Err(optinf_framework::Error::input(
-                    &self.place,
-                    format!("row {t}: {} is not an element of Discrete({n})", input[t]),
-                ));
-            }
+        {
+            return Err(optinf_framework::Error::input(
+                &self.place,
+                format!("row {t}: {} is not an element of Discrete({n})", input[t]),
+            ));
         }
         Ok(input.clone())
     }

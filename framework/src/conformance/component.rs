@@ -695,10 +695,10 @@ fn kind_and_dims(
             "input_dim() is {input_dim} but the input node has width {ctx_dim}"
         ));
     }
-    if let Some((options, k)) = extra {
-        if options != k {
-            problems.push(format!("options() is {options} but the model has K = {k}"));
-        }
+    if let Some((options, k)) = extra
+        && options != k
+    {
+        problems.push(format!("options() is {options} but the model has K = {k}"));
     }
     report.record(
         "dimensions",

@@ -9,7 +9,7 @@
 use std::time::Instant;
 
 use crate::data::Dataset;
-use crate::em::estep::{OptionStats, e_step};
+use crate::em::estep::{EStep, OptionStats, e_step_into};
 use crate::em::mstep::m_step;
 use crate::em::prepared::PreparedData;
 use crate::em::warning::{EmWarning, data_warnings, push_unique};
@@ -197,8 +197,10 @@ pub fn run_em_prepared(
     for w in data_warnings(model, data, weights) {
         push_unique(&mut warnings, w);
     }
+    // One set of posteriors, overwritten by every E-step (no T × 2K allocation per iteration).
+    let mut estep = EStep::default();
     loop {
-        let estep = e_step(model, data)?;
+        e_step_into(model, data, &mut estep)?;
         let stats = OptionStats::of(&estep.posteriors, model.options());
         let change = history
             .last()

@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use crate::em::forward_backward::{Posterior, forward_backward};
+use crate::em::forward_backward::{Posterior, forward_backward_into};
 use crate::em::prepared::PreparedData;
 use crate::em::tables::OptionTables;
 use crate::em::viterbi::{ViterbiPath, viterbi};
@@ -12,7 +12,7 @@ use crate::error::Result;
 use crate::model::OptionModel;
 
 /// The posteriors of every trajectory and the total log-likelihood.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct EStep {
     /// γ of each trajectory.
     pub posteriors: Vec<Posterior>,
@@ -75,25 +75,43 @@ pub fn tables(model: &OptionModel, data: &PreparedData) -> Result<OptionTables> 
 /// the rows `spans[i] = (start, len)`, in parallel; the result is the same for any number of
 /// threads.
 pub fn posteriors(tables: &OptionTables, spans: &[(usize, usize)]) -> Result<EStep> {
-    let posteriors = spans
-        .par_iter()
+    let mut out = EStep::default();
+    posteriors_into(tables, spans, &mut out)?;
+    Ok(out)
+}
+
+/// [`posteriors`] into `out`, reusing its posteriors' allocations (the EM loop calls this once
+/// per iteration with the same `out`).
+pub fn posteriors_into(
+    tables: &OptionTables,
+    spans: &[(usize, usize)],
+    out: &mut EStep,
+) -> Result<()> {
+    out.posteriors.resize_with(spans.len(), Posterior::default);
+    out.posteriors
+        .par_iter_mut()
+        .zip(spans.par_iter())
         .enumerate()
-        .map(|(i, (start, len))| {
-            forward_backward(tables.slice(*start, *len)).map_err(|e| e.in_trajectory(i).into())
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let log_likelihood = posteriors.iter().map(Posterior::log_likelihood).sum();
-    Ok(EStep {
-        posteriors,
-        log_likelihood,
-    })
+        .try_for_each(|(i, (post, (start, len)))| -> Result<()> {
+            forward_backward_into(tables.slice(*start, *len), post)
+                .map_err(|e| e.in_trajectory(i).into())
+        })?;
+    out.log_likelihood = out.posteriors.iter().map(Posterior::log_likelihood).sum();
+    Ok(())
 }
 
 /// Runs the E-step on every trajectory.
 pub fn e_step(model: &OptionModel, data: &PreparedData) -> Result<EStep> {
+    let mut out = EStep::default();
+    e_step_into(model, data, &mut out)?;
+    Ok(out)
+}
+
+/// [`e_step`] into `out`, reusing its allocations.
+pub fn e_step_into(model: &OptionModel, data: &PreparedData, out: &mut EStep) -> Result<()> {
     let tables = tables(model, data)?;
     let spans: Vec<(usize, usize)> = (0..data.trajectories()).map(|i| data.span(i)).collect();
-    posteriors(&tables, &spans)
+    posteriors_into(&tables, &spans, out)
 }
 
 /// The most likely (option, termination) path of every trajectory.

@@ -19,21 +19,43 @@
 //! ```
 //!
 //! The backward message depends on o_t only, not on b_t. γ is written over the stored forward
-//! messages, so the posterior table is the only T·K-sized allocation besides the shifted
-//! likelihoods.
+//! messages, so the posterior table is the only T·K-sized allocation.
+//!
+//! The recursion is written once over [`Lanes`] (four options per vector operation) and runs as
+//! AVX2 + FMA code where the CPU has it, as portable code elsewhere; both perform the same IEEE
+//! operations and give the same bits. Instead of dividing by c_t, each step scales by the power of
+//! two g_t = 2^-e_t nearest below 1/c_t (exact, no division on the recursion's critical path):
+//! the identities above hold for any per-step scale, and log p(τ) = Σ_t e_t ln 2 + ln(c_T g_T) +
+//! Σ_t max_o log ℓ_t(o).
 
-use crate::em::fastexp::exp_neg;
+use crate::em::fastexp::exp_neg as exp_neg_scalar;
+use crate::em::lanes::{Lanes, Portable, exp_neg};
 use crate::em::tables::TablesRef;
 use crate::error::InferenceError;
 
 /// The posterior γ_t(o, b) = p(o_t, b_t | τ) of one trajectory and its log-likelihood.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// A posterior can be reused: [`forward_backward_into`] overwrites it and keeps its allocations,
+/// which is what the EM loop does from one iteration to the next.
+#[derive(Debug, Clone, Default)]
 pub struct Posterior {
     steps: usize,
     options: usize,
     /// `[t * 2K + b * K + o]`.
     gamma: Vec<f64>,
     log_likelihood: f64,
+    /// Per-step scratch of the recursion (s_t and g_{t-1}/s_t); not part of the posterior.
+    scratch: Vec<[f64; 2]>,
+}
+
+/// Two posteriors are equal when their steps, options, γ and log-likelihood are.
+impl PartialEq for Posterior {
+    fn eq(&self, other: &Self) -> bool {
+        self.steps == other.steps
+            && self.options == other.options
+            && self.gamma == other.gamma
+            && self.log_likelihood == other.log_likelihood
+    }
 }
 
 impl Posterior {
@@ -85,95 +107,44 @@ impl Posterior {
     }
 }
 
-/// Σ_t log c_t without a logarithm per step: the running product is kept as a mantissa in
-/// [1, 2) and a binary exponent, and one logarithm is taken at the end.
-#[derive(Debug, Clone, Copy)]
-struct LogProduct {
-    mantissa: f64,
-    exponent: i64,
-    /// Logarithms of factors too small for the exponent trick (below 2^-1000), added directly.
-    extra: f64,
-}
+const W: usize = 4;
+const EXPONENT_BITS: u64 = 0x7ff << 52;
 
-impl Default for LogProduct {
-    fn default() -> Self {
-        LogProduct {
-            mantissa: 1.0,
-            exponent: 0,
-            extra: 0.0,
-        }
-    }
-}
-
-impl LogProduct {
-    const EXPONENT_MASK: u64 = 0x7ff << 52;
-
-    #[inline(always)]
-    fn push(&mut self, c: f64) {
-        if c < 1e-300 {
-            self.extra += c.ln();
-            return;
-        }
-        let p = self.mantissa * c;
-        let bits = p.to_bits();
-        self.exponent += ((bits & Self::EXPONENT_MASK) >> 52) as i64 - 1023;
-        self.mantissa = f64::from_bits((bits & !Self::EXPONENT_MASK) | (1023 << 52));
-    }
-
-    fn ln(&self) -> f64 {
-        self.mantissa.ln() + self.exponent as f64 * std::f64::consts::LN_2 + self.extra
-    }
-}
-
-/// Σ of a short slice with four independent partial sums (shorter dependency chains than a
-/// left-to-right sum; the order is fixed, so the result is deterministic).
+/// g = 2^-e and e for the binary exponent e of a positive normal c, so that g·c ∈ [1, 2).
 #[inline(always)]
-fn sum(v: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let chunks = v.chunks_exact(4);
-    let rest = chunks.remainder();
-    for c in chunks {
-        acc[0] += c[0];
-        acc[1] += c[1];
-        acc[2] += c[2];
-        acc[3] += c[3];
-    }
-    let mut tail = 0.0;
-    for x in rest {
-        tail += x;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+fn pow2_scale(c: f64) -> (f64, i64) {
+    let bits = c.to_bits() & EXPONENT_BITS;
+    (
+        f64::from_bits((2046u64 << 52) - bits),
+        (bits >> 52) as i64 - 1023,
+    )
 }
 
-/// Σ_i a_i b_i, four partial sums as in [`sum`].
+/// max_o v[o], the lanes first and then the tail, in a fixed order.
 #[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
+fn max_of<L: Lanes>(v: &[f64]) -> f64 {
+    let (head, tail) = v.as_chunks::<W>();
+    let mut acc = L::splat(f64::NEG_INFINITY);
+    for c in head {
+        acc = acc.max(L::load(c));
     }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// Writes ℓ̃_t = exp(log ℓ_t − shift) into `out`.
-#[inline(always)]
-fn shifted_likelihoods(log_lik: &[f64], shift: f64, out: &mut [f64]) {
-    for (l, &x) in out.iter_mut().zip(log_lik) {
-        *l = exp_neg(x - shift);
-    }
+    let tail = tail
+        .iter()
+        .fold(f64::NEG_INFINITY, |a, &x| if a > x { a } else { x });
+    acc.hmax(tail)
 }
 
 /// Runs the structured forward–backward recursion on one trajectory's tables.
+///
+/// See [`forward_backward_into`], which this calls with a new [`Posterior`].
+pub fn forward_backward(tables: TablesRef<'_>) -> Result<Posterior, InferenceError> {
+    let mut posterior = Posterior::default();
+    forward_backward_into(tables, &mut posterior)?;
+    Ok(posterior)
+}
+
+/// Runs the structured forward–backward recursion (Eqs. 8–12) on one trajectory's tables,
+/// overwriting `out` and reusing its allocations.
 ///
 /// The backward pass runs on the stored forward messages alone. With
 /// m_{t-1}(o) = α_{t-1}(o,0) + α_{t-1}(o,1) and s_t = Σ_o m_{t-1}(o) β_t(o) (the terminating mass),
@@ -190,126 +161,231 @@ fn shifted_likelihoods(log_lik: &[f64], shift: f64, out: &mut [f64]) {
 /// whatever B_{t-1}(o) is, and it is set to 0; where s_t = 0, every o has m_{t-1}(o) = 0 or
 /// β_t(o) = 0, and the second term is 0.
 ///
-/// Memory: the posterior table (T × 2K) holds the forward messages and is overwritten with γ;
-/// besides it only s_t (one number per step) is kept.
-///
-/// The function is compiled for AVX-512, AVX2 + FMA and the baseline, and the best version for
-/// the running CPU is chosen at run time (the `multiversion` crate); every version does the same
-/// operations in the same order, so results do not depend on the CPU's vector width.
+/// Storage: row t holds α̂_t(o,0) and η_t(o) ℓ̃_t(o) (the switch slot before its factor s_t, so
+/// that the step needs one pass over its options); the scale g_{t-1} of the previous row is
+/// applied when the row is read. Memory: the posterior table (T × 2K) and two numbers per step.
 #[allow(unsafe_code)]
-#[multiversion::multiversion(targets(
-    "x86_64+avx512f+avx512dq+avx512vl+avx2+fma",
-    "x86_64+avx2+fma"
-))]
-pub fn forward_backward(tables: TablesRef<'_>) -> Result<Posterior, InferenceError> {
+pub fn forward_backward_into(
+    tables: TablesRef<'_>,
+    out: &mut Posterior,
+) -> Result<(), InferenceError> {
+    #[cfg(target_arch = "x86_64")]
+    if crate::em::lanes::has_avx2() {
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2(tables: TablesRef<'_>, out: &mut Posterior) -> Result<(), InferenceError> {
+            if tables.options.is_multiple_of(W) {
+                kernel::<crate::em::lanes::Avx2, false>(tables, out)
+            } else {
+                kernel::<crate::em::lanes::Avx2, true>(tables, out)
+            }
+        }
+        // SAFETY: the CPU has AVX2 and FMA (detected above).
+        return unsafe { avx2(tables, out) };
+    }
+    forward_backward_portable(tables, out)
+}
+
+/// [`forward_backward_into`] with the portable lanes whatever the CPU (the reference the AVX2
+/// version is tested against bit for bit).
+#[doc(hidden)]
+pub fn forward_backward_portable(
+    tables: TablesRef<'_>,
+    out: &mut Posterior,
+) -> Result<(), InferenceError> {
+    if tables.options.is_multiple_of(W) {
+        kernel::<Portable, false>(tables, out)
+    } else {
+        kernel::<Portable, true>(tables, out)
+    }
+}
+
+/// The recursion over lanes `L`; `TAIL` is whether K is not a multiple of the lane count (the
+/// last K mod 4 options then run as scalars, with the same operations).
+#[inline(always)]
+fn kernel<L: Lanes, const TAIL: bool>(
+    tables: TablesRef<'_>,
+    out: &mut Posterior,
+) -> Result<(), InferenceError> {
     let (t_len, k) = (tables.steps, tables.options);
     if t_len == 0 {
         return Err(InferenceError::Shape {
             message: "a trajectory with no steps has no posterior".into(),
         });
     }
-    // Every row is written once by the forward pass, so the table is filled by appending rows
-    // (no zero-initialisation pass over T × 2K values).
-    let mut gamma: Vec<f64> = Vec::with_capacity(t_len * 2 * k);
-    let mut terminating = vec![0.0; t_len];
-    let mut lt = vec![0.0; k];
-    let mut mass = vec![0.0; k];
-    let mut row = vec![0.0; 2 * k];
-    let mut log_scale = LogProduct::default();
+    let tail_len = if TAIL { k % W } else { 0 };
+    out.steps = t_len;
+    out.options = k;
+    if out.gamma.len() != t_len * 2 * k {
+        out.gamma.clear();
+        out.gamma.resize(t_len * 2 * k, 0.0);
+    }
+    out.scratch.clear();
+    out.scratch.resize(t_len, [0.0; 2]);
+    let (gamma, scratch) = (&mut out.gamma, &mut out.scratch);
+    // Zeros: the "previous row" of step 0, later γ_t(·, 0) of the backward pass.
+    let mut q = vec![0.0; k];
+    let mut exponent: i64 = 0;
     let mut shift_sum = 0.0;
-
-    let rows = tables
-        .log_lik
-        .chunks_exact(k)
-        .zip(tables.activation.chunks_exact(k))
-        .zip(tables.termination.chunks_exact(k));
-    for (t, ((ll, eta), beta)) in rows.enumerate() {
-        let shift = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut c = 0.0;
+    // g_{t-1} and s_{t-1} g_{t-1}: the factors of the previous row's two slots.
+    let (mut g_prev, mut sg_prev) = (0.0, 0.0);
+    let mut g = 1.0;
+    for (t, scratch) in scratch.iter_mut().enumerate() {
+        let r = t * k..(t + 1) * k;
+        let (ll, eta, beta) = (
+            &tables.log_lik[r.clone()],
+            &tables.activation[r.clone()],
+            &tables.termination[r],
+        );
+        let shift = max_of::<L>(ll);
         if shift == f64::NEG_INFINITY {
             return Err(InferenceError::ZeroLikelihood {
                 trajectory: 0,
                 step: t,
             });
         }
-        shifted_likelihoods(ll, shift, &mut lt);
-        let (stay, switch) = row.split_at_mut(k);
-        let c = if t == 0 {
-            stay.fill(0.0);
-            let (switch, eta, lt) = (&mut switch[..k], &eta[..k], &lt[..k]);
-            for o in 0..k {
-                switch[o] = eta[o] * lt[o];
-            }
-            sum(switch)
+        let (done, rest) = gamma.split_at_mut(t * 2 * k);
+        let (ps, pw) = if t == 0 {
+            (&q[..], &q[..])
         } else {
-            let prev = &gamma[(t - 1) * 2 * k..t * 2 * k];
-            let (prev_stay, prev_switch) = prev.split_at(k);
-            let (mass, prev_stay, prev_switch) =
-                (&mut mass[..k], &prev_stay[..k], &prev_switch[..k]);
-            let (stay, switch, eta, beta, lt) = (
-                &mut stay[..k],
-                &mut switch[..k],
-                &eta[..k],
-                &beta[..k],
-                &lt[..k],
-            );
-            for o in 0..k {
-                mass[o] = prev_stay[o] + prev_switch[o];
-            }
-            let s = dot(mass, beta);
-            terminating[t] = s;
-            for o in 0..k {
-                stay[o] = mass[o] * (1.0 - beta[o]) * lt[o];
-                switch[o] = s * eta[o] * lt[o];
-            }
-            sum(stay) + sum(switch)
+            done[(t - 1) * 2 * k..].split_at(k)
         };
+        let (st, sw) = rest[..2 * k].split_at_mut(k);
+        let (ll_h, ll_t) = ll.as_chunks::<W>();
+        let n = ll_h.len();
+        let (eta_h, eta_t) = eta.as_chunks::<W>();
+        let (beta_h, beta_t) = beta.as_chunks::<W>();
+        let (ps_h, ps_t) = ps.as_chunks::<W>();
+        let (pw_h, pw_t) = pw.as_chunks::<W>();
+        let (st_h, st_t) = st.as_chunks_mut::<W>();
+        let (sw_h, sw_t) = sw.as_chunks_mut::<W>();
+        let (eta_h, beta_h, ps_h, pw_h, st_h, sw_h) = (
+            &eta_h[..n],
+            &beta_h[..n],
+            &ps_h[..n],
+            &pw_h[..n],
+            &mut st_h[..n],
+            &mut sw_h[..n],
+        );
+        let (vs, one, vg, vsg) = (
+            L::splat(shift),
+            L::splat(1.0),
+            L::splat(g_prev),
+            L::splat(sg_prev),
+        );
+        let (mut a_stay, mut a_switch, mut a_s) = (L::splat(0.0), L::splat(0.0), L::splat(0.0));
+        for i in 0..n {
+            let l = exp_neg(L::load(&ll_h[i]).sub(vs));
+            let b = L::load(&beta_h[i]);
+            let m = L::load(&ps_h[i]).mul(vg).add(L::load(&pw_h[i]).mul(vsg));
+            let stay = m.mul(one.sub(b).mul(l));
+            let switch = L::load(&eta_h[i]).mul(l);
+            stay.store(&mut st_h[i]);
+            switch.store(&mut sw_h[i]);
+            a_stay = a_stay.add(stay);
+            a_switch = a_switch.add(switch);
+            a_s = a_s.add(m.mul(b));
+        }
+        let (mut t_stay, mut t_switch, mut t_s) = (0.0, 0.0, 0.0);
+        let tail = (ll_t.iter().zip(eta_t).zip(beta_t))
+            .zip(ps_t.iter().zip(pw_t))
+            .zip(st_t.iter_mut().zip(sw_t.iter_mut()));
+        for ((((&ll, &eta), &b), (&ps, &pw)), (st, sw)) in tail.take(tail_len) {
+            let l = exp_neg_scalar(ll - shift);
+            let m = ps * g_prev + pw * sg_prev;
+            *st = m * ((1.0 - b) * l);
+            *sw = eta * l;
+            t_stay += *st;
+            t_switch += *sw;
+            t_s += m * b;
+        }
+        // At t = 0 the mass is 0 and s = 1: α_1(o, 1) = η_1(o) ℓ̃_1(o).
+        let s = if t == 0 { 1.0 } else { a_s.hsum(t_s) };
+        c = a_stay.hsum(t_stay) + s * a_switch.hsum(t_switch);
         if !(c > 0.0 && c.is_finite()) {
             return Err(InferenceError::ZeroLikelihood {
                 trajectory: 0,
                 step: t,
             });
         }
-        let inv = 1.0 / c;
-        gamma.extend(row.iter().map(|v| v * inv));
-        log_scale.push(c);
+        // A subnormal c has no exponent bits to read: scale it into the normal range first.
+        let pre = if c < f64::MIN_POSITIVE {
+            exponent -= 600;
+            2f64.powi(600)
+        } else {
+            1.0
+        };
+        let (scale, e) = pow2_scale(c * pre);
+        exponent += e;
+        *scratch = [s, if s > 0.0 { g_prev / s } else { 0.0 }];
+        g = scale * pre;
+        g_prev = g;
+        sg_prev = s * g;
         shift_sum += shift;
     }
-    let log_likelihood = log_scale.ln() + shift_sum;
+    // c_T g_T ∈ [1, 2) is exact: g is a power of two.
+    out.log_likelihood = (c * g).ln() + exponent as f64 * std::f64::consts::LN_2 + shift_sum;
 
-    // Backward pass on the forward messages, overwriting them with γ.
-    let mut b = vec![1.0; k];
-    for t in (0..t_len).rev() {
-        let (done, rest) = gamma.split_at_mut(t * 2 * k);
-        let (stay, switch) = rest[..2 * k].split_at_mut(k);
-        let (stay, switch, bk) = (&mut stay[..k], &mut switch[..k], &b[..k]);
-        for o in 0..k {
-            stay[o] *= bk[o];
-            switch[o] *= bk[o];
+    // Backward pass. γ_T = α̂_T / c_T; then for each earlier row, with γ_t(·, 0) in q:
+    // B_{t-1}(o) = γ_t(o,0)/m(o) + β_t(o) Σ_o' γ_t(o',1) g_{t-1}/s_t, m(o) the row's
+    // α̂_{t-1}(o,0) + s_{t-1} η ℓ̃, and γ_{t-1} = α̂_{t-1} B_{t-1}.
+    let (gamma, scratch) = (&mut out.gamma, &out.scratch);
+    let mut rows = gamma.chunks_exact_mut(2 * k).rev();
+    let mut switched = {
+        let last = rows.next().unwrap_or_else(|| unreachable!("T ≥ 1"));
+        let inv_c = 1.0 / c;
+        let s_last = scratch[t_len - 1][0];
+        let (st, sw) = last.split_at_mut(k);
+        for (v, q) in st.iter_mut().zip(q.iter_mut()) {
+            *v *= inv_c;
+            *q = *v;
         }
-        if t == 0 {
-            break;
+        let mut total = 0.0;
+        for v in sw.iter_mut() {
+            *v *= s_last * inv_c;
+            total += *v;
         }
-        let switched = sum(switch);
-        let (prev_stay, prev_switch) = done[(t - 1) * 2 * k..].split_at(k);
-        let beta = &tables.termination[t * k..(t + 1) * k];
-        let s = terminating[t];
-        let leave = if s > 0.0 { switched / s } else { 0.0 };
-        let (bk, prev_stay, prev_switch, beta) =
-            (&mut b[..k], &prev_stay[..k], &prev_switch[..k], &beta[..k]);
-        for o in 0..k {
-            let m = prev_stay[o] + prev_switch[o];
-            bk[o] = if m > 0.0 {
-                stay[o] / m + beta[o] * leave
-            } else {
-                0.0
-            };
+        total
+    };
+    let steps = rows
+        .zip(tables.termination.chunks_exact(k).rev())
+        .zip(scratch.iter().rev().zip(scratch.iter().rev().skip(1)));
+    for ((row, beta), (&[_, leave_factor], &[s_prev, _])) in steps {
+        let leave = switched * leave_factor;
+        let (ps, pw) = row.split_at_mut(k);
+        let (ps_h, ps_t) = ps.as_chunks_mut::<W>();
+        let n = ps_h.len();
+        let (pw_h, pw_t) = pw.as_chunks_mut::<W>();
+        let (q_h, q_t) = q.as_chunks_mut::<W>();
+        let (beta_h, beta_t) = beta.as_chunks::<W>();
+        let (pw_h, q_h, beta_h) = (&mut pw_h[..n], &mut q_h[..n], &beta_h[..n]);
+        let (vl, vsp) = (L::splat(leave), L::splat(s_prev));
+        let mut acc = L::splat(0.0);
+        for i in 0..n {
+            let (stay, switch) = (L::load(&ps_h[i]), L::load(&pw_h[i]).mul(vsp));
+            let m = stay.add(switch);
+            let b = L::load(&q_h[i])
+                .div(m)
+                .add(L::load(&beta_h[i]).mul(vl))
+                .where_positive(m);
+            let (g0, g1) = (stay.mul(b), switch.mul(b));
+            g0.store(&mut ps_h[i]);
+            g1.store(&mut pw_h[i]);
+            g0.store(&mut q_h[i]);
+            acc = acc.add(g1);
         }
+        let mut tail = 0.0;
+        let rest = (ps_t.iter_mut().zip(pw_t.iter_mut())).zip(q_t.iter_mut().zip(beta_t));
+        for ((stay, switch), (q, &beta)) in rest.take(tail_len) {
+            *switch *= s_prev;
+            let m = *stay + *switch;
+            let b = if m > 0.0 { *q / m + beta * leave } else { 0.0 };
+            *stay *= b;
+            *switch *= b;
+            *q = *stay;
+            tail += *switch;
+        }
+        switched = acc.hsum(tail);
     }
-
-    Ok(Posterior {
-        steps: t_len,
-        options: k,
-        gamma,
-        log_likelihood,
-    })
+    Ok(())
 }

@@ -7,6 +7,7 @@ pub mod estep;
 pub mod fastexp;
 pub mod forward_backward;
 pub mod init;
+pub mod lanes;
 pub mod mstep;
 pub mod prepared;
 pub mod tables;
@@ -16,8 +17,10 @@ pub mod warning;
 pub use engine::{
     EmObserver, EmOutcome, FitOutcome, IterationReport, Silent, fit, run_em, run_em_prepared,
 };
-pub use estep::{EStep, OptionStats, e_step, most_likely_paths, posteriors};
-pub use forward_backward::{Posterior, forward_backward};
+pub use estep::{
+    EStep, OptionStats, e_step, e_step_into, most_likely_paths, posteriors, posteriors_into,
+};
+pub use forward_backward::{Posterior, forward_backward, forward_backward_into};
 pub use init::{initialize, initialize_restart};
 pub use mstep::{MStepReport, m_step};
 pub use prepared::PreparedData;

@@ -319,10 +319,11 @@ fn best_cut(
         &|s| s == sink,
         settings.extra_sinks,
     ) {
-        if let Some(c) = cut_segment(counts, segment, sources, extra, depth, settings)? {
-            if c.accepted && best.as_ref().is_none_or(|b| c.ratio_cut() < b.ratio_cut()) {
-                best = Some(c);
-            }
+        if let Some(c) = cut_segment(counts, segment, sources, extra, depth, settings)?
+            && c.accepted
+            && best.as_ref().is_none_or(|b| c.ratio_cut() < b.ratio_cut())
+        {
+            best = Some(c);
         }
     }
     Ok(Some(best.unwrap_or(primary)))
@@ -503,7 +504,10 @@ impl QCutDiscovery {
                 self.history.pop_front();
             }
         }
-        if !self.goal_reached || (episode + 1) % self.settings.k_cut != 0 || self.stopped() {
+        if !self.goal_reached
+            || !(episode + 1).is_multiple_of(self.settings.k_cut)
+            || self.stopped()
+        {
             return Ok(Vec::new());
         }
         self.tries += 1;
