@@ -445,7 +445,10 @@ fn one_option_taking_all_the_weight_keeps_the_others_and_warns() {
     print_warnings("one option", &outcome.warnings);
     assert_all_finite(&model, &data, Some(&outcome));
     let last = outcome.history.last().unwrap();
-    assert_eq!(last.option_usage[0], 1.0);
+    // Options 1 and 2 can never be active: their usage is exactly 0, and option 0's is 1 up to
+    // the rounding of a sum of 200 posteriors (each 1 within an ulp or two).
+    assert_eq!(last.option_usage[1..], [0.0, 0.0]);
+    assert!((last.option_usage[0] - 1.0).abs() < 1e-13, "{:?}", last.option_usage);
     assert_eq!(last.kept_options, vec![1, 2]);
     for o in [1, 2] {
         assert_eq!(

@@ -28,7 +28,6 @@
 //! the identities above hold for any per-step scale, and log p(τ) = Σ_t e_t ln 2 + ln(c_T g_T) +
 //! Σ_t max_o log ℓ_t(o).
 
-use crate::em::fastexp::exp_neg as exp_neg_scalar;
 use crate::em::lanes::{Lanes, Portable, exp_neg};
 use crate::em::tables::TablesRef;
 use crate::error::InferenceError;
@@ -120,18 +119,18 @@ fn pow2_scale(c: f64) -> (f64, i64) {
     )
 }
 
-/// max_o v[o], the lanes first and then the tail, in a fixed order.
+/// max_o v[o] (the tail padded with −∞).
 #[inline(always)]
-fn max_of<L: Lanes>(v: &[f64]) -> f64 {
+fn max_of<L: Lanes, const TAIL: bool>(v: &[f64]) -> f64 {
     let (head, tail) = v.as_chunks::<W>();
     let mut acc = L::splat(f64::NEG_INFINITY);
     for c in head {
         acc = acc.max(L::load(c));
     }
-    let tail = tail
-        .iter()
-        .fold(f64::NEG_INFINITY, |a, &x| if a > x { a } else { x });
-    acc.hmax(tail)
+    if TAIL {
+        acc = acc.max(L::load_partial(tail, f64::NEG_INFINITY));
+    }
+    acc.hmax(f64::NEG_INFINITY)
 }
 
 /// Runs the structured forward–backward recursion on one trajectory's tables.
@@ -199,8 +198,47 @@ pub fn forward_backward_portable(
     }
 }
 
-/// The recursion over lanes `L`; `TAIL` is whether K is not a multiple of the lane count (the
-/// last K mod 4 options then run as scalars, with the same operations).
+/// The broadcast factors of one forward step: the likelihood shift, 1, and the scales g_{t-1}
+/// and s_{t-1} g_{t-1} of the previous row's stay and switch slots.
+struct ForwardStep<L> {
+    shift: L,
+    one: L,
+    g: L,
+    sg: L,
+}
+
+impl<L: Lanes> ForwardStep<L> {
+    /// One group of four options of a forward step: from ℓ_t, η_t, β_t and the previous row's
+    /// two slots, (α̂_t(o, 0), η_t ℓ̃_t); adds them and m β_t to `sums`.
+    #[inline(always)]
+    fn group(&self, [ll, eta, beta, ps, pw]: [L; 5], sums: &mut [L; 3]) -> (L, L) {
+        let l = exp_neg(ll.sub(self.shift));
+        let m = ps.mul(self.g).add(pw.mul(self.sg));
+        let stay = m.mul(self.one.sub(beta).mul(l));
+        let switch = eta.mul(l);
+        sums[0] = sums[0].add(stay);
+        sums[1] = sums[1].add(switch);
+        sums[2] = sums[2].add(m.mul(beta));
+        (stay, switch)
+    }
+}
+
+/// One group of four options of a backward step: B_{t-1} from γ_t(·, 0) in `q`, then
+/// (γ_{t-1}(·, 0), γ_{t-1}(·, 1)) from the row's two slots (the switch slot times s_{t-1});
+/// Σ γ_{t-1}(·, 1) is added to `acc`.
+#[inline(always)]
+fn backward_group<L: Lanes>([ps, pw, q, beta]: [L; 4], leave: L, s_prev: L, acc: &mut L) -> (L, L) {
+    let switch = pw.mul(s_prev);
+    let m = ps.add(switch);
+    let b = q.div(m).add(beta.mul(leave)).where_positive(m);
+    let (g0, g1) = (ps.mul(b), switch.mul(b));
+    *acc = acc.add(g1);
+    (g0, g1)
+}
+
+/// The recursion over lanes `L`; `TAIL` is whether K is not a multiple of the lane count. The
+/// last K mod 4 options then run as one more lane group padded with options that cannot occur
+/// (log-likelihood −∞, activation, termination and mass 0), which add exact zeros to every sum.
 #[inline(always)]
 fn kernel<L: Lanes, const TAIL: bool>(
     tables: TablesRef<'_>,
@@ -212,7 +250,6 @@ fn kernel<L: Lanes, const TAIL: bool>(
             message: "a trajectory with no steps has no posterior".into(),
         });
     }
-    let tail_len = if TAIL { k % W } else { 0 };
     out.steps = t_len;
     out.options = k;
     if out.gamma.len() != t_len * 2 * k {
@@ -237,7 +274,7 @@ fn kernel<L: Lanes, const TAIL: bool>(
             &tables.activation[r.clone()],
             &tables.termination[r],
         );
-        let shift = max_of::<L>(ll);
+        let shift = max_of::<L, TAIL>(ll);
         if shift == f64::NEG_INFINITY {
             return Err(InferenceError::ZeroLikelihood {
                 trajectory: 0,
@@ -267,41 +304,41 @@ fn kernel<L: Lanes, const TAIL: bool>(
             &mut st_h[..n],
             &mut sw_h[..n],
         );
-        let (vs, one, vg, vsg) = (
-            L::splat(shift),
-            L::splat(1.0),
-            L::splat(g_prev),
-            L::splat(sg_prev),
-        );
-        let (mut a_stay, mut a_switch, mut a_s) = (L::splat(0.0), L::splat(0.0), L::splat(0.0));
+        let f = ForwardStep {
+            shift: L::splat(shift),
+            one: L::splat(1.0),
+            g: L::splat(g_prev),
+            sg: L::splat(sg_prev),
+        };
+        let mut sums = [L::splat(0.0); 3];
         for i in 0..n {
-            let l = exp_neg(L::load(&ll_h[i]).sub(vs));
-            let b = L::load(&beta_h[i]);
-            let m = L::load(&ps_h[i]).mul(vg).add(L::load(&pw_h[i]).mul(vsg));
-            let stay = m.mul(one.sub(b).mul(l));
-            let switch = L::load(&eta_h[i]).mul(l);
+            let inputs = [
+                L::load(&ll_h[i]),
+                L::load(&eta_h[i]),
+                L::load(&beta_h[i]),
+                L::load(&ps_h[i]),
+                L::load(&pw_h[i]),
+            ];
+            let (stay, switch) = f.group(inputs, &mut sums);
             stay.store(&mut st_h[i]);
             switch.store(&mut sw_h[i]);
-            a_stay = a_stay.add(stay);
-            a_switch = a_switch.add(switch);
-            a_s = a_s.add(m.mul(b));
         }
-        let (mut t_stay, mut t_switch, mut t_s) = (0.0, 0.0, 0.0);
-        let tail = (ll_t.iter().zip(eta_t).zip(beta_t))
-            .zip(ps_t.iter().zip(pw_t))
-            .zip(st_t.iter_mut().zip(sw_t.iter_mut()));
-        for ((((&ll, &eta), &b), (&ps, &pw)), (st, sw)) in tail.take(tail_len) {
-            let l = exp_neg_scalar(ll - shift);
-            let m = ps * g_prev + pw * sg_prev;
-            *st = m * ((1.0 - b) * l);
-            *sw = eta * l;
-            t_stay += *st;
-            t_switch += *sw;
-            t_s += m * b;
+        if TAIL {
+            let inputs = [
+                L::load_partial(ll_t, f64::NEG_INFINITY),
+                L::load_partial(eta_t, 0.0),
+                L::load_partial(beta_t, 0.0),
+                L::load_partial(ps_t, 0.0),
+                L::load_partial(pw_t, 0.0),
+            ];
+            let (stay, switch) = f.group(inputs, &mut sums);
+            stay.store_partial(st_t);
+            switch.store_partial(sw_t);
         }
+        let [a_stay, a_switch, a_s] = sums;
         // At t = 0 the mass is 0 and s = 1: α_1(o, 1) = η_1(o) ℓ̃_1(o).
-        let s = if t == 0 { 1.0 } else { a_s.hsum(t_s) };
-        c = a_stay.hsum(t_stay) + s * a_switch.hsum(t_switch);
+        let s = if t == 0 { 1.0 } else { a_s.hsum(0.0) };
+        c = a_stay.hsum(0.0) + s * a_switch.hsum(0.0);
         if !(c > 0.0 && c.is_finite()) {
             return Err(InferenceError::ZeroLikelihood {
                 trajectory: 0,
@@ -362,30 +399,30 @@ fn kernel<L: Lanes, const TAIL: bool>(
         let (vl, vsp) = (L::splat(leave), L::splat(s_prev));
         let mut acc = L::splat(0.0);
         for i in 0..n {
-            let (stay, switch) = (L::load(&ps_h[i]), L::load(&pw_h[i]).mul(vsp));
-            let m = stay.add(switch);
-            let b = L::load(&q_h[i])
-                .div(m)
-                .add(L::load(&beta_h[i]).mul(vl))
-                .where_positive(m);
-            let (g0, g1) = (stay.mul(b), switch.mul(b));
+            let inputs = [
+                L::load(&ps_h[i]),
+                L::load(&pw_h[i]),
+                L::load(&q_h[i]),
+                L::load(&beta_h[i]),
+            ];
+            let (g0, g1) = backward_group(inputs, vl, vsp, &mut acc);
             g0.store(&mut ps_h[i]);
             g1.store(&mut pw_h[i]);
             g0.store(&mut q_h[i]);
-            acc = acc.add(g1);
         }
-        let mut tail = 0.0;
-        let rest = (ps_t.iter_mut().zip(pw_t.iter_mut())).zip(q_t.iter_mut().zip(beta_t));
-        for ((stay, switch), (q, &beta)) in rest.take(tail_len) {
-            *switch *= s_prev;
-            let m = *stay + *switch;
-            let b = if m > 0.0 { *q / m + beta * leave } else { 0.0 };
-            *stay *= b;
-            *switch *= b;
-            *q = *stay;
-            tail += *switch;
+        if TAIL {
+            let inputs = [
+                L::load_partial(ps_t, 0.0),
+                L::load_partial(pw_t, 0.0),
+                L::load_partial(q_t, 0.0),
+                L::load_partial(beta_t, 0.0),
+            ];
+            let (g0, g1) = backward_group(inputs, vl, vsp, &mut acc);
+            g0.store_partial(ps_t);
+            g1.store_partial(pw_t);
+            g0.store_partial(q_t);
         }
-        switched = acc.hsum(tail);
+        switched = acc.hsum(0.0);
     }
     Ok(())
 }

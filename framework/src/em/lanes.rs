@@ -19,6 +19,10 @@ pub trait Lanes: Copy {
     fn load(s: &[f64; 4]) -> Self;
     /// Writes the lanes.
     fn store(self, s: &mut [f64; 4]);
+    /// Lanes from the first min(len, 4) values of `s`, `fill` in the others.
+    fn load_partial(s: &[f64], fill: f64) -> Self;
+    /// Writes the first min(len, 4) lanes into `s`.
+    fn store_partial(self, s: &mut [f64]);
     /// Lane-wise `+`.
     fn add(self, o: Self) -> Self;
     /// Lane-wise `−`.
@@ -79,6 +83,20 @@ impl Lanes for Portable {
         *s = self.0;
     }
     #[inline(always)]
+    fn load_partial(s: &[f64], fill: f64) -> Self {
+        let mut v = [fill; 4];
+        for (v, x) in v.iter_mut().zip(s) {
+            *v = *x;
+        }
+        Portable(v)
+    }
+    #[inline(always)]
+    fn store_partial(self, s: &mut [f64]) {
+        for (x, v) in s.iter_mut().zip(self.0) {
+            *x = v;
+        }
+    }
+    #[inline(always)]
     fn add(self, o: Self) -> Self {
         zip4(self.0, o.0, |x, y| x + y)
     }
@@ -136,6 +154,22 @@ mod avx2 {
     use super::{Lanes, ROUND};
     use std::arch::x86_64::*;
 
+    /// Lane masks selecting the first 0, 1, 2, 3 or 4 lanes.
+    const MASKS: [[i64; 4]; 5] = [
+        [0, 0, 0, 0],
+        [-1, 0, 0, 0],
+        [-1, -1, 0, 0],
+        [-1, -1, -1, 0],
+        [-1, -1, -1, -1],
+    ];
+
+    /// The mask of the first min(len, 4) lanes.
+    #[inline(always)]
+    fn mask(len: usize) -> __m256i {
+        // SAFETY: reads one `[i64; 4]` of a constant table (AVX, see the impl below).
+        unsafe { _mm256_loadu_si256(MASKS[len.min(4)].as_ptr().cast()) }
+    }
+
     /// AVX2 + FMA lanes. Only used inside functions compiled with
     /// `#[target_feature(enable = "avx2,fma")]` and called after run-time detection of both.
     #[derive(Debug, Clone, Copy)]
@@ -156,6 +190,24 @@ mod avx2 {
         #[inline(always)]
         fn store(self, s: &mut [f64; 4]) {
             unsafe { _mm256_storeu_pd(s.as_mut_ptr(), self.0) }
+        }
+        // Masked loads and stores touch only the lanes whose mask is set: the first
+        // min(len, 4) elements of the slice.
+        #[inline(always)]
+        fn load_partial(s: &[f64], fill: f64) -> Self {
+            unsafe {
+                let mask = mask(s.len());
+                let v = _mm256_maskload_pd(s.as_ptr(), mask);
+                Avx2(_mm256_blendv_pd(
+                    _mm256_set1_pd(fill),
+                    v,
+                    _mm256_castsi256_pd(mask),
+                ))
+            }
+        }
+        #[inline(always)]
+        fn store_partial(self, s: &mut [f64]) {
+            unsafe { _mm256_maskstore_pd(s.as_mut_ptr(), mask(s.len()), self.0) }
         }
         #[inline(always)]
         fn add(self, o: Self) -> Self {
@@ -246,14 +298,18 @@ const INV_FACTORIAL: [f64; 14] = [
 /// exp(x) for x ≤ 0 on every lane (x > 0 gives 1; NaN must not be passed), the method of
 /// [`crate::em::fastexp::exp_neg`] with fused multiply–adds: x = k ln 2 + r with |r| ≤ ln 2 / 2
 /// (Cody–Waite), the degree-13 Taylor polynomial of exp(r) by Estrin's scheme (dependency depth 4
-/// instead of Horner's 13, which made the E-step wait on its exponentials) and 2^k applied as two
-/// factors so that subnormal results round correctly. Relative error < 5e-16 over [−708, 0],
-/// underflow to 0 below −745, exp(−∞) = 0 (tested against `f64::exp`).
+/// instead of Horner's 13, which made the E-step wait on its exponentials) and 2^k from the
+/// exponent bits. Relative error < 5e-16 over (−708, 0] (tested against `f64::exp`). From −708 down
+/// the result is 0 instead of a subnormal number: a likelihood e^−708 times smaller than the
+/// step's most likely option's changes no posterior, while subnormal arithmetic runs one to two
+/// orders of magnitude slower on x86 (every impossible action, log-likelihood −∞, would pay it).
 #[inline(always)]
 pub fn exp_neg<L: Lanes>(x: L) -> L {
     let s = L::splat;
     let c = |i: usize| s(INV_FACTORIAL[i]);
-    let x = x.max(s(-746.0)).min(s(0.0));
+    let keep = x.add(s(708.0));
+    let x = x.max(s(-708.0)).min(s(0.0));
+    // k ∈ [−1022, 0]: 2^k is a normal number.
     let k = x.mul(s(LOG2E)).add(s(ROUND)).sub(s(ROUND));
     let minus_k = s(0.0).sub(k);
     let r = minus_k.mul_add(s(LN2_HI), x);
@@ -274,8 +330,7 @@ pub fn exp_neg<L: Lanes>(x: L) -> L {
     let v0 = u1.mul_add(r4, u0);
     let v1 = q6.mul_add(r4, u2);
     let p = v1.mul_add(r8, v0);
-    let h = k.mul(s(0.5)).add(s(ROUND)).sub(s(ROUND));
-    p.mul(h.pow2()).mul(k.sub(h).pow2())
+    p.mul(k.pow2()).where_positive(keep)
 }
 
 /// Whether this CPU runs the [`Avx2`] lanes.
@@ -304,21 +359,16 @@ mod tests {
     #[test]
     fn exp_matches_the_library_exp() {
         let mut worst: f64 = 0.0;
-        let mut x = -708.0;
+        let mut x = -707.999;
         while x <= 0.0 {
             let (a, b) = (exp1(x), x.exp());
             worst = worst.max(((a - b) / b).abs());
             x += 0.00137;
         }
         assert!(worst < 5e-16, "worst relative error {worst:e}");
-        for x in [-709.0, -720.0, -740.0, -745.0] {
-            let (a, b) = (exp1(x), x.exp());
-            assert!(
-                (a - b).abs() <= 2.0 * f64::from_bits(1) + 1e-15 * b,
-                "{x}: {a:e} vs {b:e}"
-            );
+        for x in [-708.0, -708.5, -709.0, -720.0, -745.0, -746.0, -1e300] {
+            assert_eq!(exp1(x), 0.0, "{x}");
         }
-        assert_eq!(exp1(-746.0), 0.0);
         assert_eq!(exp1(f64::NEG_INFINITY), 0.0);
         assert_eq!(exp1(0.0), 1.0);
         assert_eq!(exp1(3.0), 1.0);
