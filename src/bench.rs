@@ -690,6 +690,9 @@ fn threads(
             .build()
             .map_err(|e| Error::input("bench threads", e.to_string()))
     };
+    if !opts.wants("threads/") {
+        return Ok(());
+    }
     let (p1, p2) = (pool(1)?, pool(2)?);
     let t_len = if opts.quick { 2_000 } else { 10_000 };
     let k = 8;

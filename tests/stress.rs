@@ -448,7 +448,11 @@ fn one_option_taking_all_the_weight_keeps_the_others_and_warns() {
     // Options 1 and 2 can never be active: their usage is exactly 0, and option 0's is 1 up to
     // the rounding of a sum of 200 posteriors (each 1 within an ulp or two).
     assert_eq!(last.option_usage[1..], [0.0, 0.0]);
-    assert!((last.option_usage[0] - 1.0).abs() < 1e-13, "{:?}", last.option_usage);
+    assert!(
+        (last.option_usage[0] - 1.0).abs() < 1e-13,
+        "{:?}",
+        last.option_usage
+    );
     assert_eq!(last.kept_options, vec![1, 2]);
     for o in [1, 2] {
         assert_eq!(

@@ -142,8 +142,12 @@ fn bellman_errors(rewards: &[f64], dphi: &DMatrix<f64>, v: &[f64]) -> Vec<f64> {
     delta.data.into()
 }
 
-/// Σ_i w_i Δφ_i = Δφᵀ w.
-fn weighted_feature_sum(dphi: &DMatrix<f64>, w: &[f64]) -> DVector<f64> {
+/// Σ_i w_i Δφ_i = Δφᵀ w (`features`: whether Δφ has columns and `w` was kept; if not, the
+/// empty vector).
+fn weighted_feature_sum(dphi: &DMatrix<f64>, w: &[f64], features: bool) -> DVector<f64> {
+    if !features {
+        return DVector::zeros(0);
+    }
     dphi.tr_mul(&DVector::from_column_slice(w))
 }
 
@@ -230,7 +234,7 @@ impl RepsProblem<'_> {
         let l = m + (s / n).ln();
         let w: Vec<f64> = ell.iter().map(|l| exp_neg(l - m) / s).collect();
         let wd: f64 = w.iter().zip(&delta).map(|(w, d)| w * d).sum();
-        let mut d_v = weighted_feature_sum(self.dphi, &w);
+        let mut d_v = weighted_feature_sum(self.dphi, &w, true);
         let mut reg = 0.0;
         for j in 0..v.len() {
             d_v[j] += 2.0 * self.lambda_v * v[j];
@@ -508,7 +512,7 @@ impl HiRepsProblem<'_> {
         }
         let l = m + (s / n).ln();
         let (wd, wl) = (wd / s, wl / s);
-        let mut d_v = weighted_feature_sum(self.dphi, &wi) / s;
+        let mut d_v = weighted_feature_sum(self.dphi, &wi, true) / s;
         let mut reg = 0.0;
         for j in 0..v.len() {
             d_v[j] += 2.0 * self.lambda_v * v[j];
@@ -565,7 +569,7 @@ impl HiRepsProblem<'_> {
             h_mean += h / n;
             h_weighted += wi * h;
         }
-        let feature_residual = weighted_feature_sum(self.dphi, &wi_all).amax();
+        let feature_residual = weighted_feature_sum(self.dphi, &wi_all, true).amax();
         HiRepsSolution {
             eta,
             xi,
@@ -617,9 +621,11 @@ impl HiRepsProblem<'_> {
         }
         // Unnormalised moments; divided by s at the end.
         let (mut s, mut ea, mut el, mut eaa, mut eal, mut ell) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut wi = vec![0.0; n_s];
-        let mut wa = vec![0.0; n_s];
-        let mut wl = vec![0.0; n_s];
+        // Per-sample weights are only needed for the value-function features (none in
+        // episodic REPS): without features they are neither kept nor allocated.
+        let features = m_f > 0;
+        let len = if features { n_s } else { 0 };
+        let (mut wi, mut wa, mut wl) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
         for o in 0..k {
             for i in 0..n_s {
                 let lam = self.log_resp[(i, o)];
@@ -631,13 +637,17 @@ impl HiRepsProblem<'_> {
                 s += e;
                 ea += e * a;
                 el += e * lam;
-                wi[i] += e;
+                if features {
+                    wi[i] += e;
+                }
                 if hessian {
                     eaa += e * a * a;
                     eal += e * a * lam;
                     ell += e * lam * lam;
-                    wa[i] += e * a;
-                    wl[i] += e * lam;
+                    if features {
+                        wa[i] += e * a;
+                        wl[i] += e * lam;
+                    }
                 }
             }
         }
@@ -646,7 +656,7 @@ impl HiRepsProblem<'_> {
         for w in wi.iter_mut() {
             *w /= s;
         }
-        let ephi = weighted_feature_sum(self.dphi, &wi);
+        let ephi = weighted_feature_sum(self.dphi, &wi, features);
         let reg: f64 = v.iter().map(|x| x * x).sum();
         let value = eta * self.epsilon + xi * self.kappa + eta * l + self.lambda_v * reg;
         let mut grad = vec![self.epsilon + l - ea / eta];
@@ -667,13 +677,13 @@ impl HiRepsProblem<'_> {
         // E[y yᵀ] − E[y] E[y]ᵀ, y = (b = −a/η, λ, Δφ).
         let (eb, ebb) = (-ea / eta, eaa / (eta * eta));
         h[(0, 0)] = ebb - eb * eb;
-        let ebphi = weighted_feature_sum(self.dphi, &wa) / -eta;
+        let ebphi = weighted_feature_sum(self.dphi, &wa, features) / -eta;
         if with_xi {
             let ebl = -eal / eta;
             h[(0, 1)] = ebl - eb * el;
             h[(1, 0)] = h[(0, 1)];
             h[(1, 1)] = ell - el * el;
-            let elphi = weighted_feature_sum(self.dphi, &wl);
+            let elphi = weighted_feature_sum(self.dphi, &wl, features);
             for j in 0..m_f {
                 let c = elphi[j] - el * ephi[j];
                 h[(1, off + j)] = c;
@@ -685,18 +695,20 @@ impl HiRepsProblem<'_> {
             h[(0, off + j)] = c;
             h[(off + j, 0)] = c;
         }
-        // Σ_i ŵ_i Δφ_i Δφ_iᵀ as one matrix product (the dominant cost: N m²).
-        let sw: Vec<f64> = wi.iter().map(|w| w.sqrt()).collect();
-        let mut scaled = self.dphi.clone();
-        for mut col in scaled.column_iter_mut() {
-            for (x, r) in col.iter_mut().zip(&sw) {
-                *x *= r;
+        if features {
+            // Σ_i ŵ_i Δφ_i Δφ_iᵀ as one matrix product (the dominant cost: N m²).
+            let sw: Vec<f64> = wi.iter().map(|w| w.sqrt()).collect();
+            let mut scaled = self.dphi.clone();
+            for mut col in scaled.column_iter_mut() {
+                for (x, r) in col.iter_mut().zip(&sw) {
+                    *x *= r;
+                }
             }
-        }
-        let second = scaled.transpose() * &scaled;
-        for a in 0..m_f {
-            for b in 0..m_f {
-                h[(off + a, off + b)] = second[(a, b)] - ephi[a] * ephi[b];
+            let second = scaled.transpose() * &scaled;
+            for a in 0..m_f {
+                for b in 0..m_f {
+                    h[(off + a, off + b)] = second[(a, b)] - ephi[a] * ephi[b];
+                }
             }
         }
         h /= eta;

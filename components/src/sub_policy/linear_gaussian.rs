@@ -495,15 +495,18 @@ impl SubPolicy for LinearGaussian {
             return Ok(FitReport::kept());
         }
         let d = phi.ncols();
+        let wv = DVector::from_column_slice(&w);
+        // Rows scaled by their weights, column by column (contiguous in column-major storage);
+        // products with a transpose by `tr_mul`, which reads the matrix in place.
         let mut xw = phi.clone();
-        for (t, wt) in w.iter().enumerate() {
-            xw.row_mut(t).scale_mut(*wt);
+        for mut col in xw.column_iter_mut() {
+            col.component_mul_assign(&wv);
         }
-        let mut normal = phi.transpose() * &xw;
+        let mut normal = phi.tr_mul(&xw);
         for j in 0..d {
             normal[(j, j)] += self.ridge + self.shrinkage * normal[(j, j)];
         }
-        let rhs = xw.transpose() * a; // d × d_a
+        let rhs = xw.tr_mul(a); // d × d_a
         let wt = match normal.clone().cholesky() {
             Some(c) => c.solve(&rhs),
             None => normal
@@ -513,10 +516,10 @@ impl SubPolicy for LinearGaussian {
         };
         let r = a - phi * &wt;
         let mut rw = r.clone();
-        for (t, wt) in w.iter().enumerate() {
-            rw.row_mut(t).scale_mut(*wt);
+        for mut col in rw.column_iter_mut() {
+            col.component_mul_assign(&wv);
         }
-        let scatter = (r.transpose() * rw) / total;
+        let scatter = r.tr_mul(&rw) / total;
         let (cov, raised) = self.floored(scatter.clone())?;
         let mut next = self.clone();
         next.weights = wt.transpose();
