@@ -636,3 +636,27 @@ fn irls_with_a_singular_hessian_keeps_the_weights_of_a_state_without_data() {
     assert!(a.parameters().iter().all(|v| v.is_finite()));
     let _ = DVector::<f64>::zeros(1);
 }
+
+/// Features so large that the weighted normal equations overflow: a typed error, not a
+/// least-squares solve on ∞ (nalgebra's unbounded SVD can loop forever on such input).
+#[test]
+fn overflowing_normal_equations_are_a_typed_error_not_a_hang() {
+    let c = wls_case(5);
+    let phi = c.phi.map(|x| x * 1e200);
+    let mut g = LinearGaussian::new(
+        c.actions.ncols(),
+        phi.ncols(),
+        CovarianceKind::Full,
+        0.0,
+        1e-6,
+        1.0,
+    );
+    let err = g
+        .fit(
+            &phi,
+            &Actions::Continuous(c.actions.clone()),
+            SampleWeights::with_mass(&c.w, c.mass),
+        )
+        .unwrap_err();
+    assert!(err.to_string().contains("not finite"), "{err}");
+}

@@ -372,3 +372,28 @@ fn impossible_data_is_a_typed_error_not_nan() {
     let bad = OptionTables::new(2, 1, vec![0.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.5]).unwrap_err();
     assert!(bad.to_string().contains("termination is 1.5"), "{bad}");
 }
+
+/// A terminating mass s_t in the subnormal range (terminations of 1e-310): its reciprocal would
+/// overflow, and the posteriors must still equal the brute-force enumeration.
+#[test]
+fn subnormal_terminating_mass_stays_exact() {
+    let mut rng = seeded(17, 0);
+    for (case, k) in [2, 3, 5, 8].into_iter().enumerate() {
+        let t_len = 3;
+        let base = random_tables(&mut rng, t_len, k, 0.0, 3.0);
+        let r = base.as_ref();
+        let mut term = r.termination.to_vec();
+        for o in 0..k {
+            term[k + o] = 1e-310 * (1.0 + o as f64);
+        }
+        let tab =
+            OptionTables::new(t_len, k, r.log_lik.to_vec(), r.activation.to_vec(), term).unwrap();
+        let post = forward_backward(tab.as_ref()).unwrap();
+        assert!(
+            post.raw().iter().all(|g| g.is_finite()),
+            "K = {k}: {:?}",
+            post.raw()
+        );
+        check_against_brute_force(case, &tab);
+    }
+}

@@ -507,10 +507,18 @@ impl SubPolicy for LinearGaussian {
             normal[(j, j)] += self.ridge + self.shrinkage * normal[(j, j)];
         }
         let rhs = xw.tr_mul(a); // d × d_a
+        if !(normal.iter().all(|v| v.is_finite()) && rhs.iter().all(|v| v.is_finite())) {
+            return Err(Error::numerical(
+                PLACE,
+                "the weighted normal equations are not finite (features or weights too large)",
+            ));
+        }
         let wt = match normal.clone().cholesky() {
             Some(c) => c.solve(&rhs),
+            // An iteration cap: nalgebra's unbounded SVD can loop on degenerate input.
             None => normal
-                .svd(true, true)
+                .try_svd(true, true, f64::EPSILON, 10_000)
+                .ok_or_else(|| Error::numerical(PLACE, "least squares: the SVD did not converge"))?
                 .solve(&rhs, 1e-12)
                 .map_err(|e| Error::numerical(PLACE, format!("least squares failed: {e}")))?,
         };

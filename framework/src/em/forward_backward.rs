@@ -43,7 +43,7 @@ pub struct Posterior {
     /// `[t * 2K + b * K + o]`.
     gamma: Vec<f64>,
     log_likelihood: f64,
-    /// Per-step scratch of the recursion (s_t and g_{t-1}/s_t); not part of the posterior.
+    /// Per-step scratch of the recursion (s_t and g_{t-1}); not part of the posterior.
     scratch: Vec<[f64; 2]>,
 }
 
@@ -354,7 +354,7 @@ fn kernel<L: Lanes, const TAIL: bool>(
         };
         let (scale, e) = pow2_scale(c * pre);
         exponent += e;
-        *scratch = [s, if s > 0.0 { g_prev / s } else { 0.0 }];
+        *scratch = [s, g_prev];
         g = scale * pre;
         g_prev = g;
         sg_prev = s * g;
@@ -387,8 +387,10 @@ fn kernel<L: Lanes, const TAIL: bool>(
     let steps = rows
         .zip(tables.termination.chunks_exact(k).rev())
         .zip(scratch.iter().rev().zip(scratch.iter().rev().skip(1)));
-    for ((row, beta), (&[_, leave_factor], &[s_prev, _])) in steps {
-        let leave = switched * leave_factor;
+    for ((row, beta), (&[s, g_prev], &[s_prev, _])) in steps {
+        // Σ_o' γ_t(o',1) g_{t-1} / s_t, divided rather than multiplied by a stored 1/s_t: s_t can
+        // be subnormal (a termination of 1e-310), and its reciprocal would overflow to ∞.
+        let leave = if s > 0.0 { switched / s * g_prev } else { 0.0 };
         let (ps, pw) = row.split_at_mut(k);
         let (ps_h, ps_t) = ps.as_chunks_mut::<W>();
         let n = ps_h.len();
