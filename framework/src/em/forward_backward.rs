@@ -21,7 +21,7 @@
 //! The backward message depends on o_t only, not on b_t. γ is written over the stored forward
 //! messages, so the posterior table is the only T·K-sized allocation.
 //!
-//! The recursion is written once over [`Lanes`] (four options per vector operation) and runs as
+//! The recursion is written once over a four-lane vector type (four options per vector operation) and runs as
 //! AVX2 + FMA code where the CPU has it, as portable code elsewhere; both perform the same IEEE
 //! operations and give the same bits. Instead of dividing by c_t, each step scales by the power of
 //! two g_t = 2^-e_t nearest below 1/c_t (exact, no division on the recursion's critical path):

@@ -171,7 +171,9 @@ mod avx2 {
     }
 
     /// AVX2 + FMA lanes. Only used inside functions compiled with
-    /// `#[target_feature(enable = "avx2,fma")]` and called after run-time detection of both.
+    /// `#[target_feature(enable = "avx2,fma")]` and called after run-time detection of both;
+    /// the module is crate-private so that no safe code outside this crate can run these
+    /// instructions on a CPU without them.
     #[derive(Debug, Clone, Copy)]
     pub struct Avx2(__m256d);
 

@@ -7,7 +7,7 @@ pub mod estep;
 pub mod fastexp;
 pub mod forward_backward;
 pub mod init;
-pub mod lanes;
+pub(crate) mod lanes;
 pub mod mstep;
 pub mod prepared;
 pub mod tables;
