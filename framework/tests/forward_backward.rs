@@ -5,7 +5,7 @@
 
 use optinf_framework::em::forward_backward::forward_backward_portable;
 use optinf_framework::em::{
-    OptionTables, Posterior, forward_backward, forward_backward_into, viterbi,
+    OptionTables, Posterior, TablesRef, forward_backward, forward_backward_into, viterbi,
 };
 use optinf_framework::rng::seeded;
 use rand::{Rng, RngExt};
@@ -371,6 +371,21 @@ fn impossible_data_is_a_typed_error_not_nan() {
     assert!(bad.to_string().contains("log-likelihood is NaN"), "{bad}");
     let bad = OptionTables::new(2, 1, vec![0.0, 0.0], vec![1.0, 1.0], vec![0.0, 1.5]).unwrap_err();
     assert!(bad.to_string().contains("termination is 1.5"), "{bad}");
+    // Hand-built views whose tables are shorter than steps × options: an error, not a panic.
+    let short = [0.0; 3];
+    for (steps, options) in [(2, 2), (1, 0)] {
+        let view = TablesRef {
+            steps,
+            options,
+            log_lik: &short,
+            activation: &short,
+            termination: &short,
+        };
+        let err = forward_backward(view).unwrap_err();
+        assert!(err.to_string().contains("OptionTables::new"), "{err}");
+        let err = viterbi(view).unwrap_err();
+        assert!(err.to_string().contains("OptionTables::new"), "{err}");
+    }
 }
 
 /// A terminating mass s_t in the subnormal range (terminations of 1e-310): its reciprocal would

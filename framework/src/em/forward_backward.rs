@@ -107,30 +107,29 @@ impl Posterior {
 }
 
 const W: usize = 4;
-const EXPONENT_BITS: u64 = 0x7ff << 52;
+/// How many steps [`prepare`] runs ahead of the recursion: enough for the exponentials of a
+/// step to be done when the recursion reaches it.
+const LOOKAHEAD: usize = 4;
 
-/// g = 2^-e and e for the binary exponent e of a positive normal c, so that g·c ∈ [1, 2).
+/// The binary exponent e of a positive finite c, −1023 for a subnormal c: the exponent of the
+/// scale 2^−e that [`Lanes::exponent_scale`] computes from the same bits.
 #[inline(always)]
-fn pow2_scale(c: f64) -> (f64, i64) {
-    let bits = c.to_bits() & EXPONENT_BITS;
-    (
-        f64::from_bits((2046u64 << 52) - bits),
-        (bits >> 52) as i64 - 1023,
-    )
+fn binary_exponent(c: f64) -> i64 {
+    ((c.to_bits() >> 52) & 0x7ff) as i64 - 1023
 }
 
-/// max_o v[o] (the tail padded with −∞).
+/// The first n four-option groups of a row and the rest (the last K mod 4 options).
 #[inline(always)]
-fn max_of<L: Lanes, const TAIL: bool>(v: &[f64]) -> f64 {
-    let (head, tail) = v.as_chunks::<W>();
-    let mut acc = L::splat(f64::NEG_INFINITY);
-    for c in head {
-        acc = acc.max(L::load(c));
-    }
-    if TAIL {
-        acc = acc.max(L::load_partial(tail, f64::NEG_INFINITY));
-    }
-    acc.hmax(f64::NEG_INFINITY)
+fn split_groups(row: &[f64], n: usize) -> (&[[f64; W]], &[f64]) {
+    let (head, tail) = row.as_chunks::<W>();
+    (&head[..n], tail)
+}
+
+/// [`split_groups`] of a mutable row.
+#[inline(always)]
+fn split_groups_mut(row: &mut [f64], n: usize) -> (&mut [[f64; W]], &mut [f64]) {
+    let (head, tail) = row.as_chunks_mut::<W>();
+    (&mut head[..n], tail)
 }
 
 /// Runs the structured forward–backward recursion on one trajectory's tables.
@@ -150,15 +149,15 @@ pub fn forward_backward(tables: TablesRef<'_>) -> Result<Posterior, InferenceErr
 /// the two terms of the backward recursion of the module docs are
 ///
 /// ```text
-/// (1 − β_t(o)) ℓ̃_t(o) B_t(o) / c_t      = γ_t(o,0) / m_{t-1}(o)
-/// β_t(o) Σ_o' η_t(o') ℓ̃_t(o') B_t(o') / c_t = β_t(o) Σ_o' γ_t(o',1) / s_t
+/// (1 − β_t(o)) ℓ̃_t(o) B_t(o) / c_t          = [α_t(o,0) / m_{t-1}(o)] B_t(o)
+/// β_t(o) Σ_o' η_t(o') ℓ̃_t(o') B_t(o') / c_t  = β_t(o) Σ_o' η_t(o') ℓ̃_t(o') B_t(o') / c_t
 /// ```
 ///
-/// because α_t(o,0) = m_{t-1}(o)(1 − β_t(o)) ℓ̃_t(o)/c_t and α_t(o,1) = s_t η_t(o) ℓ̃_t(o)/c_t. So
-/// B_{t-1}(o) = γ_t(o,0)/m_{t-1}(o) + β_t(o) Σ_o' γ_t(o',1)/s_t needs neither the likelihoods
-/// (no second exponential) nor the activation table. Where m_{t-1}(o) = 0, γ_{t-1}(o,·) = 0
-/// whatever B_{t-1}(o) is, and it is set to 0; where s_t = 0, every o has m_{t-1}(o) = 0 or
-/// β_t(o) = 0, and the second term is 0.
+/// because α_t(o,0) = m_{t-1}(o)(1 − β_t(o)) ℓ̃_t(o)/c_t: B_{t-1} needs neither the likelihoods
+/// (no second exponential) nor the activation table, only the stored row, its predecessor and
+/// the sum Σ_o' η ℓ̃ B_t of the step after, which the pass carries (no division by s_t, which
+/// can be subnormal). Where m_{t-1}(o) = 0, γ_{t-1}(o,·) = 0 whatever B_{t-1}(o) is, and it is set
+/// to 0; where s_t = 0, every o has m_{t-1}(o) = 0 or β_t(o) = 0, and the second term is dropped.
 ///
 /// Storage: row t holds α̂_t(o,0) and η_t(o) ℓ̃_t(o) (the switch slot before its factor s_t, so
 /// that the step needs one pass over its options); the scale g_{t-1} of the previous row is
@@ -198,233 +197,340 @@ pub fn forward_backward_portable(
     }
 }
 
-/// The broadcast factors of one forward step: the likelihood shift, 1, and the scales g_{t-1}
-/// and s_{t-1} g_{t-1} of the previous row's stay and switch slots.
-struct ForwardStep<L> {
-    shift: L,
-    one: L,
-    g: L,
-    sg: L,
+/// Step t's likelihood terms, which do not depend on the recursion and so run [`LOOKAHEAD`]
+/// steps ahead of it (the exponentials are most of the work; the recursion's critical path does not wait for
+/// them): ℓ̃_t = exp(ℓ_t − max_o ℓ_t), (1 − β_t) ℓ̃_t written into the row's stay slot and η_t ℓ̃_t
+/// into its switch slot. Returns max_o ℓ_t and Σ_o η_t ℓ̃_t in every lane, `None` if every
+/// log-likelihood is −∞.
+#[inline(always)]
+fn prepare<L: Lanes, const TAIL: bool>(
+    [ll, eta, beta]: [&[f64]; 3],
+    row: &mut [f64],
+    n: usize,
+) -> Option<(L, L)> {
+    let (ll_h, ll_t) = split_groups(ll, n);
+    let mut top = L::splat(f64::NEG_INFINITY);
+    for v in ll_h {
+        top = top.max(L::load(v));
+    }
+    if TAIL {
+        top = top.max(L::load_partial(ll_t, f64::NEG_INFINITY));
+    }
+    let shift = top.max_all();
+    if shift.first() == f64::NEG_INFINITY {
+        return None;
+    }
+    let (eta_h, eta_t) = split_groups(eta, n);
+    let (beta_h, beta_t) = split_groups(beta, n);
+    let (keep, switch) = row.split_at_mut(ll.len());
+    let (keep_h, keep_t) = split_groups_mut(keep, n);
+    let (switch_h, switch_t) = split_groups_mut(switch, n);
+    let mut total = L::splat(0.0);
+    for i in 0..n {
+        let l = exp_neg(L::load(&ll_h[i]).sub(shift));
+        let (k, q) = likelihood_terms(l, L::load(&eta_h[i]), L::load(&beta_h[i]));
+        k.store(&mut keep_h[i]);
+        q.store(&mut switch_h[i]);
+        total = total.add(q);
+    }
+    if TAIL {
+        let l = exp_neg(L::load_partial(ll_t, f64::NEG_INFINITY).sub(shift));
+        let (k, q) = likelihood_terms(l, L::load_partial(eta_t, 0.0), L::load_partial(beta_t, 0.0));
+        k.store_partial(keep_t);
+        q.store_partial(switch_t);
+        total = total.add(q);
+    }
+    Some((shift, total.sum_all()))
 }
 
-impl<L: Lanes> ForwardStep<L> {
-    /// One group of four options of a forward step: from ℓ_t, η_t, β_t and the previous row's
-    /// two slots, (α̂_t(o, 0), η_t ℓ̃_t); adds them and m β_t to `sums`.
-    #[inline(always)]
-    fn group(&self, [ll, eta, beta, ps, pw]: [L; 5], sums: &mut [L; 3]) -> (L, L) {
-        let l = exp_neg(ll.sub(self.shift));
-        let m = ps.mul(self.g).add(pw.mul(self.sg));
-        let stay = m.mul(self.one.sub(beta).mul(l));
-        let switch = eta.mul(l);
-        sums[0] = sums[0].add(stay);
-        sums[1] = sums[1].add(switch);
-        sums[2] = sums[2].add(m.mul(beta));
-        (stay, switch)
+/// (1 − β) ℓ̃ and η ℓ̃ of one group. (A function, not a closure: closures are not inlined into
+/// the `target_feature` caller and would run as scalar calls.)
+#[inline(always)]
+fn likelihood_terms<L: Lanes>(l: L, eta: L, beta: L) -> (L, L) {
+    (L::splat(1.0).sub(beta).mul(l), eta.mul(l))
+}
+
+/// What [`prepare`] leaves for the recursion: the step's shift and Σ η ℓ̃, or a shift of −∞
+/// for a step whose log-likelihoods are all −∞.
+#[inline(always)]
+fn prepared<L: Lanes>(p: Option<(L, L)>) -> [f64; 2] {
+    match p {
+        Some((shift, total)) => [shift.first(), total.first()],
+        None => [f64::NEG_INFINITY, 0.0],
     }
 }
 
-/// One group of four options of a backward step: B_{t-1} from γ_t(·, 0) in `q`, then
-/// (γ_{t-1}(·, 0), γ_{t-1}(·, 1)) from the row's two slots (the switch slot times s_{t-1});
-/// Σ γ_{t-1}(·, 1) is added to `acc`.
+/// The factors of one forward step: the previous row's terminating mass s_{t-1} and scale
+/// g_{t-1}, and Σ_o η_t ℓ̃_t.
+struct ForwardStep<L> {
+    s: L,
+    g: L,
+    switch_total: L,
+}
+
+impl<L: Lanes> ForwardStep<L> {
+    /// One group of [`ForwardStep::row`]: stores nothing, returns α̂_t(·,0).
+    #[inline(always)]
+    fn group(&self, [keep, beta, ps, pw]: [L; 4], sums: &mut [L; 2]) -> L {
+        let u = pw.mul_add(self.s, ps);
+        let w = beta.mul_add(self.switch_total, keep);
+        sums[0] = u.mul_add(w, sums[0]);
+        sums[1] = u.mul_add(beta, sums[1]);
+        u.mul(keep).mul(self.g)
+    }
+
+    /// One forward step on a prepared row (Eqs. 9–10): with u = α̂_{t-1}(·,0) + s_{t-1} η ℓ̃ the
+    /// previous row's mass before its scale (m_{t-1} = g_{t-1} u), overwrites the stay slot
+    /// (1 − β_t) ℓ̃_t with α̂_t(·,0) = m_{t-1} (1 − β_t) ℓ̃_t and returns Σ_o u (1 − β_t + β_t Σ η ℓ̃)
+    /// and Σ_o u β_t: c_t and s_t before their factor g_{t-1}. The scale is kept out of the sums
+    /// so that they need not wait for it.
+    #[inline(always)]
+    fn row<const TAIL: bool>(
+        &self,
+        beta: &[f64],
+        prev: &[f64],
+        row: &mut [f64],
+        n: usize,
+    ) -> [L; 2] {
+        let k = beta.len();
+        let (beta_h, beta_t) = split_groups(beta, n);
+        let (ps, pw) = prev.split_at(k);
+        let (ps_h, ps_t) = split_groups(ps, n);
+        let (pw_h, pw_t) = split_groups(pw, n);
+        let (stay_h, stay_t) = split_groups_mut(&mut row[..k], n);
+        let mut sums = [L::splat(0.0); 2];
+        for i in 0..n {
+            let inputs = [
+                L::load(&stay_h[i]),
+                L::load(&beta_h[i]),
+                L::load(&ps_h[i]),
+                L::load(&pw_h[i]),
+            ];
+            self.group(inputs, &mut sums).store(&mut stay_h[i]);
+        }
+        if TAIL {
+            let inputs = [
+                L::load_partial(stay_t, 0.0),
+                L::load_partial(beta_t, 0.0),
+                L::load_partial(ps_t, 0.0),
+                L::load_partial(pw_t, 0.0),
+            ];
+            self.group(inputs, &mut sums).store_partial(stay_t);
+        }
+        sums
+    }
+}
+
+/// The posterior of one group of a row from its backward factor b = B_t(o) (the scaled
+/// backward message): γ(·,0) = α̂(·,0) b and γ(·,1) = s η ℓ̃ b; adds η ℓ̃ b to `acc`.
 #[inline(always)]
-fn backward_group<L: Lanes>([ps, pw, q, beta]: [L; 4], leave: L, s_prev: L, acc: &mut L) -> (L, L) {
-    let switch = pw.mul(s_prev);
-    let m = ps.add(switch);
-    let b = q.div(m).add(beta.mul(leave)).where_positive(m);
-    let (g0, g1) = (ps.mul(b), switch.mul(b));
-    *acc = acc.add(g1);
-    (g0, g1)
+fn posterior_group<L: Lanes>(ps: L, pw: L, s: L, b: L, acc: &mut L) -> (L, L) {
+    *acc = pw.mul_add(b, *acc);
+    (ps.mul(b), pw.mul(s).mul(b))
+}
+
+/// One group of a backward step on row t−1: from the next row's α̂_t(·,0) and B_t (`ps_next`,
+/// `b_next`) and `total` = Σ_o η_t ℓ̃_t B_t, B_{t-1} = α̂_t(·,0)/m_{t-1} · B_t + β_t r_t total
+/// (r_t = g_{t-1}: the second term is β_t Σ_o γ_t(o,1) g_{t-1} / s_t), 0 where m_{t-1} = 0.
+/// Only the last fused multiply–add waits for `total`.
+#[inline(always)]
+fn backward_factor<L: Lanes>([ps, pw, beta, ps_next, b_next]: [L; 5], s: L, r: L, total: L) -> L {
+    let m = pw.mul_add(s, ps);
+    let carried = ps_next.div(m).mul(b_next);
+    beta.mul(r).mul_add(total, carried).where_positive(m)
 }
 
 /// The recursion over lanes `L`; `TAIL` is whether K is not a multiple of the lane count. The
 /// last K mod 4 options then run as one more lane group padded with options that cannot occur
 /// (log-likelihood −∞, activation, termination and mass 0), which add exact zeros to every sum.
+///
+/// What step t + 1 waits for is kept short: the exponentials of step t + 1 are computed while
+/// step t's sums are reduced ([`prepare`] runs one step ahead), the horizontal sums leave their
+/// total in every lane ([`Lanes::sum_all`]), the scale g_t is read from c_t's exponent bits in
+/// the vector unit ([`Lanes::exponent_scale`]) and multiplies the sums after their reduction.
+/// The backward pass divides nothing on its path: it carries Σ_o η_t ℓ̃_t B_t.
 #[inline(always)]
 fn kernel<L: Lanes, const TAIL: bool>(
     tables: TablesRef<'_>,
     out: &mut Posterior,
 ) -> Result<(), InferenceError> {
+    tables.check_shape("posterior")?;
     let (t_len, k) = (tables.steps, tables.options);
-    if t_len == 0 {
-        return Err(InferenceError::Shape {
-            message: "a trajectory with no steps has no posterior".into(),
-        });
-    }
+    let cells = t_len * k;
     out.steps = t_len;
     out.options = k;
-    if out.gamma.len() != t_len * 2 * k {
+    if out.gamma.len() != 2 * cells {
         out.gamma.clear();
-        out.gamma.resize(t_len * 2 * k, 0.0);
+        out.gamma.resize(2 * cells, 0.0);
     }
     out.scratch.clear();
     out.scratch.resize(t_len, [0.0; 2]);
-    let (gamma, scratch) = (&mut out.gamma, &mut out.scratch);
-    // Zeros: the "previous row" of step 0, later γ_t(·, 0) of the backward pass.
-    let mut q = vec![0.0; k];
+    let n = k / W;
+    let zero_likelihood = |step| InferenceError::ZeroLikelihood {
+        trajectory: 0,
+        step,
+    };
+    // The "previous row" of step 0 (zeros), later B_t and α̂_t(·, 0) of the backward pass.
+    let mut buffer = vec![0.0; 2 * k];
     let mut exponent: i64 = 0;
     let mut shift_sum = 0.0;
     let mut c = 0.0;
-    // g_{t-1} and s_{t-1} g_{t-1}: the factors of the previous row's two slots.
-    let (mut g_prev, mut sg_prev) = (0.0, 0.0);
-    let mut g = 1.0;
-    for (t, scratch) in scratch.iter_mut().enumerate() {
-        let r = t * k..(t + 1) * k;
-        let (ll, eta, beta) = (
-            &tables.log_lik[r.clone()],
-            &tables.activation[r.clone()],
-            &tables.termination[r],
-        );
-        let shift = max_of::<L, TAIL>(ll);
-        if shift == f64::NEG_INFINITY {
-            return Err(InferenceError::ZeroLikelihood {
-                trajectory: 0,
-                step: t,
-            });
-        }
-        let (done, rest) = gamma.split_at_mut(t * 2 * k);
-        let (ps, pw) = if t == 0 {
-            (&q[..], &q[..])
-        } else {
-            done[(t - 1) * 2 * k..].split_at(k)
+    let one = L::splat(1.0);
+    let mut g_v = L::splat(0.0);
+    {
+        let table_row = |t: usize| {
+            let r = t * k..(t + 1) * k;
+            [
+                &tables.log_lik[r.clone()],
+                &tables.activation[r.clone()],
+                &tables.termination[r],
+            ]
         };
-        let (st, sw) = rest[..2 * k].split_at_mut(k);
-        let (ll_h, ll_t) = ll.as_chunks::<W>();
-        let n = ll_h.len();
-        let (eta_h, eta_t) = eta.as_chunks::<W>();
-        let (beta_h, beta_t) = beta.as_chunks::<W>();
-        let (ps_h, ps_t) = ps.as_chunks::<W>();
-        let (pw_h, pw_t) = pw.as_chunks::<W>();
-        let (st_h, st_t) = st.as_chunks_mut::<W>();
-        let (sw_h, sw_t) = sw.as_chunks_mut::<W>();
-        let (eta_h, beta_h, ps_h, pw_h, st_h, sw_h) = (
-            &eta_h[..n],
-            &beta_h[..n],
-            &ps_h[..n],
-            &pw_h[..n],
-            &mut st_h[..n],
-            &mut sw_h[..n],
-        );
-        let f = ForwardStep {
-            shift: L::splat(shift),
-            one: L::splat(1.0),
-            g: L::splat(g_prev),
-            sg: L::splat(sg_prev),
-        };
-        let mut sums = [L::splat(0.0); 3];
-        for i in 0..n {
-            let inputs = [
-                L::load(&ll_h[i]),
-                L::load(&eta_h[i]),
-                L::load(&beta_h[i]),
-                L::load(&ps_h[i]),
-                L::load(&pw_h[i]),
-            ];
-            let (stay, switch) = f.group(inputs, &mut sums);
-            stay.store(&mut st_h[i]);
-            switch.store(&mut sw_h[i]);
+        // Rows are prepared LOOKAHEAD steps ahead of the recursion; scratch[t] holds step t's
+        // shift and Σ η ℓ̃ from its preparation until the recursion replaces them by s_t and r_t.
+        for (t, (row, slot)) in out
+            .gamma
+            .chunks_exact_mut(2 * k)
+            .zip(out.scratch.iter_mut())
+            .take(LOOKAHEAD)
+            .enumerate()
+        {
+            *slot = prepared(prepare::<L, TAIL>(table_row(t), row, n));
         }
-        if TAIL {
-            let inputs = [
-                L::load_partial(ll_t, f64::NEG_INFINITY),
-                L::load_partial(eta_t, 0.0),
-                L::load_partial(beta_t, 0.0),
-                L::load_partial(ps_t, 0.0),
-                L::load_partial(pw_t, 0.0),
-            ];
-            let (stay, switch) = f.group(inputs, &mut sums);
-            stay.store_partial(st_t);
-            switch.store_partial(sw_t);
+        // s_{t-1} and g_{t-1} (any at t = 0, whose previous row is zeros).
+        let mut s_v = one;
+        for t in 0..t_len {
+            let (done, rest) = out.gamma.split_at_mut(t * 2 * k);
+            let prev = if t == 0 {
+                &buffer[..]
+            } else {
+                &done[(t - 1) * 2 * k..]
+            };
+            let (row, later) = rest.split_at_mut(2 * k);
+            // Step t + LOOKAHEAD's exponentials first: they are independent of the recursion,
+            // and step t's short critical path, which follows them, then overlaps with the
+            // next iteration's exponentials (the reorder buffer does not hold a whole step).
+            let ahead = t + LOOKAHEAD;
+            if ahead < t_len {
+                let row = &mut later[(LOOKAHEAD - 1) * 2 * k..LOOKAHEAD * 2 * k];
+                out.scratch[ahead] = prepared(prepare::<L, TAIL>(table_row(ahead), row, n));
+            }
+            let [shift, switch_total] = out.scratch[t];
+            // A step whose log-likelihoods are all −∞ is reported when the recursion reaches
+            // it, so that the first failing step is the one reported.
+            if shift == f64::NEG_INFINITY {
+                return Err(zero_likelihood(t));
+            }
+            let switch_total = L::splat(switch_total);
+            let f = ForwardStep {
+                s: s_v,
+                g: g_v,
+                switch_total,
+            };
+            let [c_sum, s_sum] = f.row::<TAIL>(table_row(t)[2], prev, row, n);
+            // At t = 0 the mass is 0 and s = 1: α_1(o, 1) = η_1(o) ℓ̃_1(o).
+            let c_v = if t == 0 {
+                s_v = one;
+                switch_total
+            } else {
+                s_v = s_sum.sum_all().mul(g_v);
+                c_sum.sum_all().mul(g_v)
+            };
+            c = c_v.first();
+            if !(c > 0.0 && c < f64::INFINITY) {
+                return Err(zero_likelihood(t));
+            }
+            let s = s_v.first();
+            // r_t = g_{t-1} where the terminating mass is positive (the backward pass's
+            // factor of Σ_o η_t ℓ̃_t B_t), 0 where it is 0.
+            out.scratch[t] = [s, if s > 0.0 { g_v.first() } else { 0.0 }];
+            g_v = c_v.exponent_scale();
+            exponent += binary_exponent(c);
+            shift_sum += shift;
         }
-        let [a_stay, a_switch, a_s] = sums;
-        // At t = 0 the mass is 0 and s = 1: α_1(o, 1) = η_1(o) ℓ̃_1(o).
-        let s = if t == 0 { 1.0 } else { a_s.hsum(0.0) };
-        c = a_stay.hsum(0.0) + s * a_switch.hsum(0.0);
-        if !(c > 0.0 && c.is_finite()) {
-            return Err(InferenceError::ZeroLikelihood {
-                trajectory: 0,
-                step: t,
-            });
-        }
-        // A subnormal c has no exponent bits to read: scale it into the normal range first.
-        let pre = if c < f64::MIN_POSITIVE {
-            exponent -= 600;
-            2f64.powi(600)
-        } else {
-            1.0
-        };
-        let (scale, e) = pow2_scale(c * pre);
-        exponent += e;
-        *scratch = [s, g_prev];
-        g = scale * pre;
-        g_prev = g;
-        sg_prev = s * g;
-        shift_sum += shift;
     }
-    // c_T g_T ∈ [1, 2) is exact: g is a power of two.
-    out.log_likelihood = (c * g).ln() + exponent as f64 * std::f64::consts::LN_2 + shift_sum;
+    // c_T g_T is exact: g_T is a power of two.
+    out.log_likelihood =
+        (c * g_v.first()).ln() + exponent as f64 * std::f64::consts::LN_2 + shift_sum;
 
-    // Backward pass. γ_T = α̂_T / c_T; then for each earlier row, with γ_t(·, 0) in q:
-    // B_{t-1}(o) = γ_t(o,0)/m(o) + β_t(o) Σ_o' γ_t(o',1) g_{t-1}/s_t, m(o) the row's
-    // α̂_{t-1}(o,0) + s_{t-1} η ℓ̃, and γ_{t-1} = α̂_{t-1} B_{t-1}.
-    let (gamma, scratch) = (&mut out.gamma, &out.scratch);
-    let mut rows = gamma.chunks_exact_mut(2 * k).rev();
-    let mut switched = {
-        let last = rows.next().unwrap_or_else(|| unreachable!("T ≥ 1"));
-        let inv_c = 1.0 / c;
-        let s_last = scratch[t_len - 1][0];
+    // Backward pass. Row T: B_T = 1/c_T. Then for each earlier row t − 1, from B_t and α̂_t(·,0)
+    // of row t (kept in `buffer` before row t is overwritten by γ_t) and total_t = Σ_o η ℓ̃ B_t:
+    // B_{t-1} = α̂_t(·,0)/m_{t-1} · B_t + β_t r_t total_t and
+    // γ_{t-1} = (α̂_{t-1}(·,0), s_{t-1} η ℓ̃) B_{t-1}.
+    let (ps_next, b_next) = buffer.split_at_mut(k);
+    let (psn_h, psn_t) = split_groups_mut(ps_next, n);
+    let (bn_h, bn_t) = split_groups_mut(b_next, n);
+    let mut rows = out
+        .gamma
+        .chunks_exact_mut(2 * k)
+        .rev()
+        .zip(out.scratch.iter().rev());
+    let (mut total, mut r_next) = {
+        let (last, &[s, r]) = rows.next().unwrap_or_else(|| unreachable!("T ≥ 1"));
+        let (b, s) = (L::splat(1.0 / c), L::splat(s));
         let (st, sw) = last.split_at_mut(k);
-        for (v, q) in st.iter_mut().zip(q.iter_mut()) {
-            *v *= inv_c;
-            *q = *v;
-        }
-        let mut total = 0.0;
-        for v in sw.iter_mut() {
-            *v *= s_last * inv_c;
-            total += *v;
-        }
-        total
-    };
-    let steps = rows
-        .zip(tables.termination.chunks_exact(k).rev())
-        .zip(scratch.iter().rev().zip(scratch.iter().rev().skip(1)));
-    for ((row, beta), (&[s, g_prev], &[s_prev, _])) in steps {
-        // Σ_o' γ_t(o',1) g_{t-1} / s_t, divided rather than multiplied by a stored 1/s_t: s_t can
-        // be subnormal (a termination of 1e-310), and its reciprocal would overflow to ∞.
-        let leave = if s > 0.0 { switched / s * g_prev } else { 0.0 };
-        let (ps, pw) = row.split_at_mut(k);
-        let (ps_h, ps_t) = ps.as_chunks_mut::<W>();
-        let n = ps_h.len();
-        let (pw_h, pw_t) = pw.as_chunks_mut::<W>();
-        let (q_h, q_t) = q.as_chunks_mut::<W>();
-        let (beta_h, beta_t) = beta.as_chunks::<W>();
-        let (pw_h, q_h, beta_h) = (&mut pw_h[..n], &mut q_h[..n], &beta_h[..n]);
-        let (vl, vsp) = (L::splat(leave), L::splat(s_prev));
+        let (st_h, st_t) = split_groups_mut(st, n);
+        let (sw_h, sw_t) = split_groups_mut(sw, n);
         let mut acc = L::splat(0.0);
         for i in 0..n {
-            let inputs = [
-                L::load(&ps_h[i]),
-                L::load(&pw_h[i]),
-                L::load(&q_h[i]),
-                L::load(&beta_h[i]),
-            ];
-            let (g0, g1) = backward_group(inputs, vl, vsp, &mut acc);
-            g0.store(&mut ps_h[i]);
-            g1.store(&mut pw_h[i]);
-            g0.store(&mut q_h[i]);
+            let ps = L::load(&st_h[i]);
+            ps.store(&mut psn_h[i]);
+            b.store(&mut bn_h[i]);
+            let (g0, g1) = posterior_group(ps, L::load(&sw_h[i]), s, b, &mut acc);
+            g0.store(&mut st_h[i]);
+            g1.store(&mut sw_h[i]);
         }
         if TAIL {
-            let inputs = [
-                L::load_partial(ps_t, 0.0),
-                L::load_partial(pw_t, 0.0),
-                L::load_partial(q_t, 0.0),
-                L::load_partial(beta_t, 0.0),
-            ];
-            let (g0, g1) = backward_group(inputs, vl, vsp, &mut acc);
-            g0.store_partial(ps_t);
-            g1.store_partial(pw_t);
-            g0.store_partial(q_t);
+            let ps = L::load_partial(st_t, 0.0);
+            ps.store_partial(psn_t);
+            b.store_partial(bn_t);
+            let (g0, g1) = posterior_group(ps, L::load_partial(sw_t, 0.0), s, b, &mut acc);
+            g0.store_partial(st_t);
+            g1.store_partial(sw_t);
         }
-        switched = acc.hsum(0.0);
+        (acc.sum_all(), L::splat(r))
+    };
+    for ((row, &[s, r]), beta) in rows.zip(tables.termination.chunks_exact(k).rev()) {
+        let s = L::splat(s);
+        let (st, sw) = row.split_at_mut(k);
+        let (st_h, st_t) = split_groups_mut(st, n);
+        let (sw_h, sw_t) = split_groups_mut(sw, n);
+        let (beta_h, beta_t) = split_groups(beta, n);
+        let mut acc = L::splat(0.0);
+        for i in 0..n {
+            let (ps, pw) = (L::load(&st_h[i]), L::load(&sw_h[i]));
+            let inputs = [
+                ps,
+                pw,
+                L::load(&beta_h[i]),
+                L::load(&psn_h[i]),
+                L::load(&bn_h[i]),
+            ];
+            let b = backward_factor(inputs, s, r_next, total);
+            ps.store(&mut psn_h[i]);
+            b.store(&mut bn_h[i]);
+            let (g0, g1) = posterior_group(ps, pw, s, b, &mut acc);
+            g0.store(&mut st_h[i]);
+            g1.store(&mut sw_h[i]);
+        }
+        if TAIL {
+            let (ps, pw) = (L::load_partial(st_t, 0.0), L::load_partial(sw_t, 0.0));
+            let inputs = [
+                ps,
+                pw,
+                L::load_partial(beta_t, 0.0),
+                L::load_partial(psn_t, 0.0),
+                L::load_partial(bn_t, 0.0),
+            ];
+            let b = backward_factor(inputs, s, r_next, total);
+            ps.store_partial(psn_t);
+            b.store_partial(bn_t);
+            let (g0, g1) = posterior_group(ps, pw, s, b, &mut acc);
+            g0.store_partial(st_t);
+            g1.store_partial(sw_t);
+        }
+        total = acc.sum_all();
+        r_next = L::splat(r);
     }
     Ok(())
 }

@@ -9,28 +9,17 @@
 //! the vector and the portable code, hence this small module.
 #![allow(unsafe_code)]
 
-/// Four f64 lanes and the operations the E-step needs. Every method is lane-wise IEEE arithmetic
-/// (one rounding per operation, `mul_add` one rounding in all), so implementations agree bit for
-/// bit.
-pub trait Lanes: Copy {
+/// The lane-wise arithmetic of the exponential: IEEE operations, one rounding each (`mul_add`
+/// one rounding in all), so that implementations agree bit for bit.
+pub trait Arith: Copy {
     /// Every lane `v`.
     fn splat(v: f64) -> Self;
-    /// Lanes from four values.
-    fn load(s: &[f64; 4]) -> Self;
-    /// Writes the lanes.
-    fn store(self, s: &mut [f64; 4]);
-    /// Lanes from the first min(len, 4) values of `s`, `fill` in the others.
-    fn load_partial(s: &[f64], fill: f64) -> Self;
-    /// Writes the first min(len, 4) lanes into `s`.
-    fn store_partial(self, s: &mut [f64]);
     /// Lane-wise `+`.
     fn add(self, o: Self) -> Self;
     /// Lane-wise `−`.
     fn sub(self, o: Self) -> Self;
     /// Lane-wise `×`.
     fn mul(self, o: Self) -> Self;
-    /// Lane-wise `÷`.
-    fn div(self, o: Self) -> Self;
     /// `self × a + b`, rounded once (fused multiply–add).
     fn mul_add(self, a: Self, b: Self) -> Self;
     /// `if self > o { self } else { o }` per lane (inputs are never NaN here).
@@ -41,11 +30,40 @@ pub trait Lanes: Copy {
     fn where_positive(self, m: Self) -> Self;
     /// 2^j for lanes holding integers j in [−1022, 1023], from the exponent bits.
     fn pow2(self) -> Self;
-    /// (l₀ + l₂) + (l₁ + l₃) + tail: the fixed order of every horizontal sum.
-    fn hsum(self, tail: f64) -> f64;
-    /// max(max(l₀, l₁), max(l₂, l₃), tail).
-    fn hmax(self, tail: f64) -> f64;
 }
+
+/// Four f64 lanes and the operations the E-step needs. Every method is lane-wise IEEE arithmetic
+/// (one rounding per operation, `mul_add` one rounding in all), so implementations agree bit for
+/// bit.
+pub trait Lanes: Arith {
+    /// Lanes from four values.
+    fn load(s: &[f64; 4]) -> Self;
+    /// Writes the lanes.
+    fn store(self, s: &mut [f64; 4]);
+    /// Lanes from the first min(len, 4) values of `s`, `fill` in the others.
+    fn load_partial(s: &[f64], fill: f64) -> Self;
+    /// Writes the first min(len, 4) lanes into `s`.
+    fn store_partial(self, s: &mut [f64]);
+    /// Lane-wise `÷`.
+    fn div(self, o: Self) -> Self;
+    /// 2^−e in every lane holding a positive finite x with binary exponent e (so that
+    /// x · 2^−e ∈ [1, 2)); 2^1023 for subnormal x (then x · 2^1023 ∈ [2^−51, 2)). Read from the
+    /// exponent bits, exact, no division.
+    fn exponent_scale(self) -> Self;
+    /// (l₀ + l₂) + (l₁ + l₃) in every lane: the fixed order of every horizontal sum (`+` is
+    /// commutative in IEEE arithmetic, so every lane holds the same bits).
+    fn sum_all(self) -> Self;
+    /// max(max(l₀, l₂), max(l₁, l₃)) in every lane (lanes may differ only in the sign of a zero:
+    /// the pairs are compared in the order of [`Avx2`]'s shuffles).
+    fn max_all(self) -> Self;
+    /// Lane 0.
+    fn first(self) -> f64;
+}
+
+/// The exponent bits of an f64.
+const EXPONENT_BITS: u64 = 0x7ff << 52;
+/// The bits of 2^1023 plus those of 2^0: subtracting x's exponent bits gives 2^−e.
+const SCALE_BITS: u64 = 2046 << 52;
 
 /// The portable lanes: plain arrays, the same operations as [`Avx2`].
 #[derive(Debug, Clone, Copy)]
@@ -69,32 +87,10 @@ fn zip4(a: [f64; 4], b: [f64; 4], f: impl Fn(f64, f64) -> f64) -> Portable {
     Portable([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
 }
 
-impl Lanes for Portable {
+impl Arith for Portable {
     #[inline(always)]
     fn splat(v: f64) -> Self {
         Portable([v; 4])
-    }
-    #[inline(always)]
-    fn load(s: &[f64; 4]) -> Self {
-        Portable(*s)
-    }
-    #[inline(always)]
-    fn store(self, s: &mut [f64; 4]) {
-        *s = self.0;
-    }
-    #[inline(always)]
-    fn load_partial(s: &[f64], fill: f64) -> Self {
-        let mut v = [fill; 4];
-        for (v, x) in v.iter_mut().zip(s) {
-            *v = *x;
-        }
-        Portable(v)
-    }
-    #[inline(always)]
-    fn store_partial(self, s: &mut [f64]) {
-        for (x, v) in s.iter_mut().zip(self.0) {
-            *x = v;
-        }
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
@@ -107,10 +103,6 @@ impl Lanes for Portable {
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
         zip4(self.0, o.0, |x, y| x * y)
-    }
-    #[inline(always)]
-    fn div(self, o: Self) -> Self {
-        zip4(self.0, o.0, |x, y| x / y)
     }
     #[inline(always)]
     fn mul_add(self, a: Self, b: Self) -> Self {
@@ -134,15 +126,66 @@ impl Lanes for Portable {
         let p = |j: f64| f64::from_bits((j + (1023.0 + ROUND)).to_bits() << 52);
         Portable(self.0.map(p))
     }
+}
+
+impl Lanes for Portable {
     #[inline(always)]
-    fn hsum(self, tail: f64) -> f64 {
-        let a = self.0;
-        (a[0] + a[2]) + (a[1] + a[3]) + tail
+    fn load(s: &[f64; 4]) -> Self {
+        Portable(*s)
     }
     #[inline(always)]
-    fn hmax(self, tail: f64) -> f64 {
+    fn store(self, s: &mut [f64; 4]) {
+        *s = self.0;
+    }
+    #[inline(always)]
+    fn load_partial(s: &[f64], fill: f64) -> Self {
+        let mut v = [fill; 4];
+        for (v, x) in v.iter_mut().zip(s) {
+            *v = *x;
+        }
+        Portable(v)
+    }
+    #[inline(always)]
+    fn store_partial(self, s: &mut [f64]) {
+        for (x, v) in s.iter_mut().zip(self.0) {
+            *x = v;
+        }
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        zip4(self.0, o.0, |x, y| x / y)
+    }
+    #[inline(always)]
+    fn exponent_scale(self) -> Self {
+        Portable(
+            self.0
+                .map(|x| f64::from_bits(SCALE_BITS - (x.to_bits() & EXPONENT_BITS))),
+        )
+    }
+    #[inline(always)]
+    fn sum_all(self) -> Self {
         let a = self.0;
-        larger(larger(larger(a[0], a[1]), larger(a[2], a[3])), tail)
+        Portable::splat((a[0] + a[2]) + (a[1] + a[3]))
+    }
+    #[inline(always)]
+    fn max_all(self) -> Self {
+        let a = self.0;
+        let h = [
+            larger(a[0], a[2]),
+            larger(a[1], a[3]),
+            larger(a[2], a[0]),
+            larger(a[3], a[1]),
+        ];
+        Portable([
+            larger(h[0], h[1]),
+            larger(h[1], h[0]),
+            larger(h[2], h[3]),
+            larger(h[3], h[2]),
+        ])
+    }
+    #[inline(always)]
+    fn first(self) -> f64 {
+        self.0[0]
     }
 }
 
@@ -151,7 +194,7 @@ pub use avx2::Avx2;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Lanes, ROUND};
+    use super::{Arith, EXPONENT_BITS, Lanes, ROUND, SCALE_BITS};
     use std::arch::x86_64::*;
 
     /// Lane masks selecting the first 0, 1, 2, 3 or 4 lanes.
@@ -180,36 +223,10 @@ mod avx2 {
     // SAFETY (every method): the intrinsics need AVX2 and FMA, which the caller established by
     // run-time detection before entering the `target_feature` function these are inlined into;
     // loads and stores go through `&[f64; 4]`, so they are in bounds.
-    impl Lanes for Avx2 {
+    impl Arith for Avx2 {
         #[inline(always)]
         fn splat(v: f64) -> Self {
             unsafe { Avx2(_mm256_set1_pd(v)) }
-        }
-        #[inline(always)]
-        fn load(s: &[f64; 4]) -> Self {
-            unsafe { Avx2(_mm256_loadu_pd(s.as_ptr())) }
-        }
-        #[inline(always)]
-        fn store(self, s: &mut [f64; 4]) {
-            unsafe { _mm256_storeu_pd(s.as_mut_ptr(), self.0) }
-        }
-        // Masked loads and stores touch only the lanes whose mask is set: the first
-        // min(len, 4) elements of the slice.
-        #[inline(always)]
-        fn load_partial(s: &[f64], fill: f64) -> Self {
-            unsafe {
-                let mask = mask(s.len());
-                let v = _mm256_maskload_pd(s.as_ptr(), mask);
-                Avx2(_mm256_blendv_pd(
-                    _mm256_set1_pd(fill),
-                    v,
-                    _mm256_castsi256_pd(mask),
-                ))
-            }
-        }
-        #[inline(always)]
-        fn store_partial(self, s: &mut [f64]) {
-            unsafe { _mm256_maskstore_pd(s.as_mut_ptr(), mask(s.len()), self.0) }
         }
         #[inline(always)]
         fn add(self, o: Self) -> Self {
@@ -222,10 +239,6 @@ mod avx2 {
         #[inline(always)]
         fn mul(self, o: Self) -> Self {
             unsafe { Avx2(_mm256_mul_pd(self.0, o.0)) }
-        }
-        #[inline(always)]
-        fn div(self, o: Self) -> Self {
-            unsafe { Avx2(_mm256_div_pd(self.0, o.0)) }
         }
         #[inline(always)]
         fn mul_add(self, a: Self, b: Self) -> Self {
@@ -256,23 +269,88 @@ mod avx2 {
                 )))
             }
         }
+    }
+
+    impl Lanes for Avx2 {
         #[inline(always)]
-        fn hsum(self, tail: f64) -> f64 {
+        fn load(s: &[f64; 4]) -> Self {
+            unsafe { Avx2(_mm256_loadu_pd(s.as_ptr())) }
+        }
+        #[inline(always)]
+        fn store(self, s: &mut [f64; 4]) {
+            unsafe { _mm256_storeu_pd(s.as_mut_ptr(), self.0) }
+        }
+        // Masked loads and stores touch only the lanes whose mask is set: the first
+        // min(len, 4) elements of the slice.
+        #[inline(always)]
+        fn load_partial(s: &[f64], fill: f64) -> Self {
+            unsafe {
+                let mask = mask(s.len());
+                let v = _mm256_maskload_pd(s.as_ptr(), mask);
+                Avx2(_mm256_blendv_pd(
+                    _mm256_set1_pd(fill),
+                    v,
+                    _mm256_castsi256_pd(mask),
+                ))
+            }
+        }
+        // Plain stores of one, two or three lanes: AMD's masked stores (vmaskmovpd) are
+        // microcoded and cost tens of cycles.
+        #[inline(always)]
+        fn store_partial(self, s: &mut [f64]) {
             unsafe {
                 let lo = _mm256_castpd256_pd128(self.0);
-                let h = _mm_add_pd(lo, _mm256_extractf128_pd::<1>(self.0));
-                _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h))) + tail
+                let p = s.as_mut_ptr();
+                match s.len() {
+                    0 => {}
+                    1 => _mm_store_sd(p, lo),
+                    2 => _mm_storeu_pd(p, lo),
+                    3 => {
+                        _mm_storeu_pd(p, lo);
+                        _mm_store_sd(p.add(2), _mm256_extractf128_pd::<1>(self.0));
+                    }
+                    _ => _mm256_storeu_pd(p, self.0),
+                }
             }
         }
         #[inline(always)]
-        fn hmax(self, tail: f64) -> f64 {
-            let mut a = [0.0; 4];
-            self.store(&mut a);
-            Portable::load(&a).hmax(tail)
+        fn div(self, o: Self) -> Self {
+            unsafe { Avx2(_mm256_div_pd(self.0, o.0)) }
+        }
+        #[inline(always)]
+        fn exponent_scale(self) -> Self {
+            unsafe {
+                let bits = _mm256_and_si256(
+                    _mm256_castpd_si256(self.0),
+                    _mm256_set1_epi64x(EXPONENT_BITS as i64),
+                );
+                Avx2(_mm256_castsi256_pd(_mm256_sub_epi64(
+                    _mm256_set1_epi64x(SCALE_BITS as i64),
+                    bits,
+                )))
+            }
+        }
+        // (l0, l1, l2, l3) + (l2, l3, l0, l1), then + the neighbour within each half: every
+        // lane is (l0 + l2) + (l1 + l3) or, the same bits, (l1 + l3) + (l0 + l2).
+        #[inline(always)]
+        fn sum_all(self) -> Self {
+            unsafe {
+                let h = _mm256_add_pd(self.0, _mm256_permute2f128_pd::<1>(self.0, self.0));
+                Avx2(_mm256_add_pd(h, _mm256_permute_pd::<0b0101>(h)))
+            }
+        }
+        #[inline(always)]
+        fn max_all(self) -> Self {
+            unsafe {
+                let h = _mm256_max_pd(self.0, _mm256_permute2f128_pd::<1>(self.0, self.0));
+                Avx2(_mm256_max_pd(h, _mm256_permute_pd::<0b0101>(h)))
+            }
+        }
+        #[inline(always)]
+        fn first(self) -> f64 {
+            unsafe { _mm256_cvtsd_f64(self.0) }
         }
     }
-
-    use super::Portable;
 }
 
 const LOG2E: f64 = std::f64::consts::LOG2_E;
@@ -306,7 +384,7 @@ const INV_FACTORIAL: [f64; 14] = [
 /// step's most likely option's changes no posterior, while subnormal arithmetic runs one to two
 /// orders of magnitude slower on x86 (every impossible action, log-likelihood −∞, would pay it).
 #[inline(always)]
-pub fn exp_neg<L: Lanes>(x: L) -> L {
+pub fn exp_neg<L: Arith>(x: L) -> L {
     let s = L::splat;
     let c = |i: usize| s(INV_FACTORIAL[i]);
     let keep = x.add(s(708.0));
@@ -398,12 +476,15 @@ mod tests {
                     y.where_positive(x),
                     exp_neg(x.sub(y.mul(y))),
                     L::splat(-17.0).pow2(),
+                    x.mul(x).exponent_scale(),
+                    x.sum_all(),
+                    x.max_all(),
                 ] {
                     let mut o = [0.0; 4];
                     v.store(&mut o);
                     out.extend(o.map(f64::to_bits));
                 }
-                out.push(x.hsum(z.hmax(1.0)).to_bits());
+                out.push(z.first().to_bits());
                 out
             }
             let portable = all::<Portable>(a, b, c);

@@ -36,6 +36,36 @@ pub struct TablesRef<'a> {
     pub termination: &'a [f64],
 }
 
+impl TablesRef<'_> {
+    /// Checks that the view has at least one step and option and tables of `steps × options`
+    /// entries (a view built by hand, not by [`OptionTables::slice`], may not); `what` names the
+    /// result in the message ("posterior", "path").
+    pub fn check_shape(&self, what: &str) -> Result<(), InferenceError> {
+        let (t_len, k) = (self.steps, self.options);
+        if t_len == 0 {
+            return Err(InferenceError::Shape {
+                message: format!("a trajectory with no steps has no {what}"),
+            });
+        }
+        let cells = t_len * k;
+        let lens = [
+            self.log_lik.len(),
+            self.activation.len(),
+            self.termination.len(),
+        ];
+        if k == 0 || lens.iter().any(|&n| n != cells) {
+            return Err(InferenceError::Shape {
+                message: format!(
+                    "tables of {} / {} / {} entries for {t_len} steps × {k} options; build them \
+                     with OptionTables::new, which checks their shapes",
+                    lens[0], lens[1], lens[2]
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 impl OptionTables {
     /// Tables from step-major vectors of length `steps * options`, checked: log-likelihoods not NaN
     /// and not +inf; activation and termination probabilities in `[0, 1]`.

@@ -23,12 +23,8 @@ pub struct ViterbiPath {
 
 /// Finds the most likely path. Ties go to the lower option index and to "no termination".
 pub fn viterbi(tables: TablesRef<'_>) -> Result<ViterbiPath, InferenceError> {
+    tables.check_shape("path")?;
     let (t_len, k) = (tables.steps, tables.options);
-    if t_len == 0 {
-        return Err(InferenceError::Shape {
-            message: "a trajectory with no steps has no path".into(),
-        });
-    }
     let ln = |p: f64| if p > 0.0 { p.ln() } else { f64::NEG_INFINITY };
     let mut stay = vec![f64::NEG_INFINITY; k];
     let mut switch: Vec<f64> = (0..k)
