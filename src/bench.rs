@@ -10,8 +10,8 @@ use nalgebra::DMatrix;
 use optinf_framework::component::SampleWeights;
 use optinf_framework::data::{Action, Actions, Dataset, Trajectory};
 use optinf_framework::em::{
-    OptionTables, Posterior, PreparedData, e_step, forward_backward, forward_backward_into,
-    initialize, m_step, posteriors,
+    OptionTables, Posterior, PreparedData, TablesRef, e_step, forward_backward,
+    forward_backward_into, initialize, m_step, posteriors,
 };
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Error, Result};
@@ -231,9 +231,53 @@ fn estep(
             );
             out(&f);
             figures.push(f);
+            let traffic = format!("estep_traffic/K{k}/T{t}");
+            if t == 100_000 && k >= 8 && opts.wants(&traffic) {
+                let mut rows = vec![0.0; 2 * t * k];
+                let f = measure(
+                    &traffic,
+                    reps,
+                    || (),
+                    |_| Ok(estep_traffic(tables.as_ref(), &mut rows)),
+                )?;
+                out(&f);
+                figures.push(f);
+            }
         }
     }
     Ok(())
+}
+
+/// The E-step's memory accesses without its arithmetic, the floor its time is compared with:
+/// a forward pass that reads the three tables and writes each step's 2K-wide row, and a
+/// backward pass that reads the rows and the termination table in reverse and writes the rows.
+fn estep_traffic(tables: TablesRef<'_>, rows: &mut [f64]) -> f64 {
+    let k = tables.options;
+    let forward = tables
+        .log_lik
+        .chunks_exact(k)
+        .zip(tables.activation.chunks_exact(k))
+        .zip(tables.termination.chunks_exact(k))
+        .zip(rows.chunks_exact_mut(2 * k));
+    for (((ll, eta), beta), row) in forward {
+        let (stay, switch) = row.split_at_mut(k);
+        for o in 0..k {
+            stay[o] = ll[o] + beta[o];
+            switch[o] = eta[o];
+        }
+    }
+    let backward = rows
+        .chunks_exact_mut(2 * k)
+        .rev()
+        .zip(tables.termination.chunks_exact(k).rev());
+    for (row, beta) in backward {
+        let (stay, switch) = row.split_at_mut(k);
+        for o in 0..k {
+            stay[o] *= beta[o];
+            switch[o] += stay[o];
+        }
+    }
+    rows[0]
 }
 
 /// Peak extra memory of one E-step at T = 10^6, K = 20, in a fresh process (the peak resident
@@ -843,6 +887,15 @@ pub fn derived(figures: &[Figure]) -> Vec<Value> {
             .get("read_plus_write_bytes_per_s")
             .and_then(Value::as_f64)
     });
+    for k in [8usize, 20] {
+        let time = |name: String| figures.iter().find(|f| f.name == name).map(|f| f.median_s);
+        if let (Some(e), Some(floor)) = (
+            time(format!("estep/K{k}/T100000")),
+            time(format!("estep_traffic/K{k}/T100000")),
+        ) {
+            out.push(json!({"name": format!("estep/K{k}/T100000_over_traffic"), "value": e / floor, "note": "E-step time over the time of its memory accesses alone (1: memory-bound)"}));
+        }
+    }
     if let Some(c) = copy {
         for f in figures.iter().filter(|f| f.name.starts_with("estep/")) {
             if let Some(b) = f.extra.get("model_bytes_per_s").and_then(Value::as_f64) {
