@@ -412,3 +412,71 @@ fn subnormal_terminating_mass_stays_exact() {
         check_against_brute_force(case, &tab);
     }
 }
+
+/// log p of one latent path in log space (Eqs. 1 and 4), exact where the linear-space product of
+/// `path_prob` would be subnormal.
+fn path_log_prob(tab: &OptionTables, options: &[usize], terms: &[bool]) -> f64 {
+    let r = tab.as_ref();
+    let k = r.options;
+    let mut lp = r.activation[options[0]].ln() + r.log_lik[options[0]];
+    for t in 1..r.steps {
+        let (prev, o) = (options[t - 1], options[t]);
+        let beta = r.termination[t * k + prev];
+        let step = if terms[t] {
+            beta * r.activation[t * k + o]
+        } else if o == prev {
+            1.0 - beta
+        } else {
+            0.0
+        };
+        lp += step.ln() + r.log_lik[t * k + o];
+    }
+    lp
+}
+
+/// A step whose normaliser c_t is subnormal: the only mass that can explain it (1e-10) sits on
+/// an option with likelihood e^−707 relative to the step's best option, which has no mass, and
+/// the rest on an option with likelihood e^−800 (0 in f64). The recursion rescales the step by 2^64
+/// (without it, B_t ≈ 1/α̂_t overflowed and the posteriors were NaN; before this kernel, the scale
+/// overflowed and the step was reported impossible). The product that makes α̂_t is rounded in the
+/// subnormal range: 9.9e-318 on a spacing of 4.9e-324, a relative error up to 2.5e-7, so the
+/// log-space enumeration is matched to 1e-6 (this run: 2.4e-10 in log p, 3e-14 in γ).
+#[test]
+fn a_subnormal_normaliser_is_scaled_back_and_stays_close_to_brute_force() {
+    let third = 1.0 / 3.0;
+    let tab = OptionTables::new(
+        3,
+        3,
+        vec![0.0, 0.0, 0.0, -707.0, 0.0, -800.0, 0.0, 0.0, 0.0],
+        vec![1e-10, 0.0, 1.0 - 1e-10, 0.0, 1.0, 0.0, third, third, third],
+        vec![0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5],
+    )
+    .unwrap();
+    let paths: Vec<(f64, Vec<usize>, Vec<bool>)> = all_paths(3, 3)
+        .into_iter()
+        .map(|(o, b)| (path_log_prob(&tab, &o, &b), o, b))
+        .collect();
+    let top = paths.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+    let z: f64 = paths.iter().map(|p| (p.0 - top).exp()).sum();
+    let log_z = top + z.ln();
+    for post in [forward_backward(tab.as_ref()).unwrap(), {
+        let mut p = Posterior::default();
+        forward_backward_portable(tab.as_ref(), &mut p).unwrap();
+        p
+    }] {
+        assert!(
+            (post.log_likelihood() - log_z).abs() < 1e-6,
+            "log p {} vs {log_z}",
+            post.log_likelihood()
+        );
+        let mut gamma = [0.0; 18];
+        for (lp, options, terms) in &paths {
+            for t in 0..3 {
+                gamma[t * 6 + usize::from(terms[t]) * 3 + options[t]] += (lp - log_z).exp();
+            }
+        }
+        for (i, (got, exact)) in post.raw().iter().zip(gamma).enumerate() {
+            assert!((got - exact).abs() < 1e-6, "cell {i}: {got} vs {exact}");
+        }
+    }
+}

@@ -26,7 +26,8 @@
 //! operations and give the same bits. Instead of dividing by c_t, each step scales by the power of
 //! two g_t = 2^-e_t nearest below 1/c_t (exact, no division on the recursion's critical path):
 //! the identities above hold for any per-step scale, and log p(τ) = Σ_t e_t ln 2 + ln(c_T g_T) +
-//! Σ_t max_o log ℓ_t(o).
+//! Σ_t max_o log ℓ_t(o). A subnormal c_t, whose reciprocal no power of two reaches, is first
+//! multiplied by 2^64 together with its row (the step then counts 64 in e_t).
 
 use crate::em::lanes::{Lanes, Portable, exp_neg};
 use crate::em::tables::TablesRef;
@@ -107,6 +108,9 @@ impl Posterior {
 }
 
 const W: usize = 4;
+/// 2^64: the factor that brings a subnormal normaliser c_t into the normal range.
+const RESCUE: f64 = 18_446_744_073_709_551_616.0;
+const RESCUE_EXPONENT: i64 = 64;
 /// How many steps [`prepare`] runs ahead of the recursion: enough for the exponentials of a
 /// step to be done when the recursion reaches it.
 const LOOKAHEAD: usize = 4;
@@ -429,7 +433,7 @@ fn kernel<L: Lanes, const TAIL: bool>(
             };
             let [c_sum, s_sum] = f.row::<TAIL>(table_row(t)[2], prev, row, n);
             // At t = 0 the mass is 0 and s = 1: α_1(o, 1) = η_1(o) ℓ̃_1(o).
-            let c_v = if t == 0 {
+            let mut c_v = if t == 0 {
                 s_v = one;
                 switch_total
             } else {
@@ -440,10 +444,28 @@ fn kernel<L: Lanes, const TAIL: bool>(
             if !(c > 0.0 && c < f64::INFINITY) {
                 return Err(zero_likelihood(t));
             }
+            // g_{t-1}, the scale step t applied to the previous row.
+            let mut g_prev = g_v.first();
+            if c < f64::MIN_POSITIVE {
+                // A subnormal c_t (the only mass that explains the step sits on options about
+                // e^-708 less likely than the best): no single power of two brings it to [1, 2),
+                // and B_t ≈ 1/α̂_t would overflow. Rescale step t as if g_{t-1} had been 2^64
+                // larger: the row's α̂_t(·,0), s_t and c_t times 2^64 (exact), r_t with them.
+                let up = L::splat(RESCUE);
+                for v in row[..k].iter_mut() {
+                    *v *= RESCUE;
+                }
+                (s_v, c_v, g_prev) = (s_v.mul(up), c_v.mul(up), g_prev * RESCUE);
+                c = c_v.first();
+                exponent -= RESCUE_EXPONENT;
+                if !g_prev.is_finite() {
+                    return Err(zero_likelihood(t));
+                }
+            }
             let s = s_v.first();
             // r_t = g_{t-1} where the terminating mass is positive (the backward pass's
             // factor of Σ_o η_t ℓ̃_t B_t), 0 where it is 0.
-            out.scratch[t] = [s, if s > 0.0 { g_v.first() } else { 0.0 }];
+            out.scratch[t] = [s, if s > 0.0 { g_prev } else { 0.0 }];
             g_v = c_v.exponent_scale();
             exponent += binary_exponent(c);
             shift_sum += shift;
