@@ -1201,6 +1201,7 @@ fn lib_cases() -> Vec<LibCase> {
             contains: &[
                 "optinf_test_plugin_panicking_declaration",
                 "panicked while declaring",
+                "this declaration is broken on purpose",
             ],
         },
         LibCase {

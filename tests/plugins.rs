@@ -422,6 +422,12 @@ fn broken_plugins_are_refused_with_clear_errors() {
     assert!(e.to_string().contains("clash with built-in"), "{e}");
     let e = load_err("optinf_test_plugin_panicking_declaration");
     assert!(e.to_string().contains("panicked while declaring"), "{e}");
+    // The panic's own message and place cross the boundary.
+    assert!(
+        e.to_string()
+            .contains("this declaration is broken on purpose (at tests/plugins/panicking-declaration/src/lib.rs:5)"),
+        "{e}"
+    );
     let mut r = optinf::registry().unwrap();
     let e = plugin_error(load_plugin(Path::new("no/such/plugin.so"), &mut r).unwrap_err());
     assert!(

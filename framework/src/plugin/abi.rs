@@ -23,6 +23,11 @@ pub const ABI_VERSION_SYMBOL: &str = "optinf_plugin_abi_version";
 /// `extern "C" fn() -> *const PluginApi`: the plugin's entry table (null if its declaration
 /// failed).
 pub const API_SYMBOL: &str = "optinf_plugin_api";
+/// `extern "C" fn() -> *const c_char`: why the entry table is null (the message of the panic
+/// in the plugin's declaration, a NUL-terminated UTF-8 string that lives as long as the
+/// library), or null. Optional: the host reads it only after [`API_SYMBOL`] returned null, and a
+/// plugin built before it existed simply lacks it.
+pub const DECLARATION_ERROR_SYMBOL: &str = "optinf_plugin_declaration_error";
 
 /// The call succeeded.
 pub const STATUS_OK: u32 = 0;

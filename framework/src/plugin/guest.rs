@@ -7,9 +7,9 @@
 #![allow(unsafe_code)]
 
 use std::cell::{Cell, RefCell};
-use std::ffi::c_void;
+use std::ffi::{CString, c_char, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::Once;
+use std::sync::{Once, OnceLock};
 
 use nalgebra::DMatrix;
 use serde_json::{Value, json};
@@ -615,6 +615,22 @@ pub fn entry(declare: fn() -> PluginDeclaration) -> *const PluginApi {
             }));
             api
         }
-        Err(_) => std::ptr::null(),
+        Err(payload) => {
+            let message = caught_message(&*payload).replace('\0', " ");
+            let _ = DECLARATION_ERROR.set(CString::new(message).unwrap_or_default());
+            std::ptr::null()
+        }
     }
+}
+
+/// Why [`entry`] returned null: the declaration's panic message.
+static DECLARATION_ERROR: OnceLock<CString> = OnceLock::new();
+
+/// The message of the panic that made [`entry`] return null, or null (what the symbol
+/// [`abi::DECLARATION_ERROR_SYMBOL`] that [`export_plugin!`](crate::export_plugin) generates
+/// returns).
+pub fn declaration_error() -> *const c_char {
+    DECLARATION_ERROR
+        .get()
+        .map_or(std::ptr::null(), |m| m.as_ptr())
 }

@@ -10,7 +10,7 @@
 #![allow(unsafe_code)]
 
 use std::collections::BTreeMap;
-use std::ffi::c_void;
+use std::ffi::{CStr, c_char, c_void};
 use std::fmt;
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -242,7 +242,10 @@ fn open(path: &Path) -> Result<(&'static PluginApi, Value), PluginError> {
     if api.is_null() {
         return Err(PluginError::BadPlugin {
             path: path.to_path_buf(),
-            message: "its declaration failed (it panicked while declaring its kinds)".into(),
+            message: format!(
+                "its declaration failed (it panicked while declaring its kinds: {})",
+                declaration_error(library)
+            ),
         });
     }
     // SAFETY: a non-null table of this ABI version, living in the never-unloaded library.
@@ -1155,4 +1158,24 @@ impl Weighter for ForeignWeighter {
     fn to_spec(&self) -> Value {
         self.0.to_spec()
     }
+}
+
+/// The panic message of a plugin whose entry table is null, read through the optional
+/// [`abi::DECLARATION_ERROR_SYMBOL`] ("no message" for a plugin without it).
+fn declaration_error(library: &libloading::Library) -> String {
+    // SAFETY: the symbol, when present, has the signature of abi::DECLARATION_ERROR_SYMBOL.
+    let symbol: Result<libloading::Symbol<'_, unsafe extern "C" fn() -> *const c_char>, _> =
+        unsafe { library.get(abi::DECLARATION_ERROR_SYMBOL.as_bytes()) };
+    let Ok(symbol) = symbol else {
+        return "no message: the plugin predates the declaration-error symbol".into();
+    };
+    // SAFETY: as above; the plugin catches panics in its functions.
+    let text = unsafe { symbol() };
+    if text.is_null() {
+        return "no message".into();
+    }
+    // SAFETY: a NUL-terminated string that lives as long as the library.
+    unsafe { CStr::from_ptr(text) }
+        .to_string_lossy()
+        .into_owned()
 }

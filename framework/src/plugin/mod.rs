@@ -54,5 +54,12 @@ macro_rules! export_plugin {
             *API.get_or_init(|| $crate::plugin::guest::entry($declare) as usize)
                 as *const $crate::plugin::abi::PluginApi
         }
+
+        /// Why the entry table is null (the declaration's panic message), or null.
+        #[allow(unsafe_code)]
+        #[unsafe(no_mangle)]
+        pub extern "C" fn optinf_plugin_declaration_error() -> *const ::std::ffi::c_char {
+            $crate::plugin::guest::declaration_error()
+        }
     };
 }
