@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use optinf_framework::data::{Action, Dataset};
-use optinf_framework::em::{Silent, fit};
+use optinf_framework::data::{Action, Actions, Dataset, Trajectory};
+use optinf_framework::em::{EmWarning, Silent, fit};
 use optinf_framework::env::{Environment, Step};
 use optinf_framework::plugin::{PluginError, load_plugin};
 use optinf_framework::policy::ActionMode;
@@ -48,6 +48,7 @@ fn built() -> &'static PathBuf {
             "optinf-test-plugin-misbehaving",
             "optinf-test-plugin-unnamed",
             "optinf-test-plugin-panicking-declaration",
+            "optinf-test-plugin-linear-gaussian",
         ] {
             cmd.args(["-p", p]);
         }
@@ -271,6 +272,62 @@ fn em_fits_a_model_with_the_plugin_sub_policy() {
     )
     .unwrap();
     assert_eq!(again.to_json_string(), learned.to_json_string());
+}
+
+/// What a plugin's fit could not take from the data crosses the boundary: identical actions hold
+/// the plugin sub-policy's variance at its floor, and the EM engine warns as for a built-in one.
+#[test]
+fn a_plugin_fits_notes_reach_the_em_warnings() {
+    let registry = registry_with(&["optinf_test_plugin_linear_gaussian"]);
+    let mut rng = seeded(1, 0);
+    let states: Vec<Vec<f64>> = (0..40)
+        .map(|_| {
+            vec![
+                rng.random::<f64>() * 2.0 - 1.0,
+                rng.random::<f64>() * 2.0 - 1.0,
+            ]
+        })
+        .collect();
+    let actions = Actions::from_rows(&vec![vec![0.7]; 40], 1);
+    let data = Dataset::new(
+        Space::boxed(vec![-1.0, -1.0], vec![1.0, 1.0]),
+        Space::unbounded(1),
+        vec![Trajectory::from_rows(&states, actions).unwrap()],
+    )
+    .unwrap();
+    let spec = json!({
+        "options": 2,
+        "features": {"b": {"type": "bias", "input": "state"}},
+        "activation": {"type": "softmax", "features": "b"},
+        "termination": {"type": "logistic", "features": "b", "init_prob": 0.2},
+        "sub_policy": {"type": "lg/linear_gaussian", "features": "b"},
+        "init": {"type": "kmeans"}
+    });
+    let spec = OptionModel::parse_spec(&spec.to_string(), "fit").unwrap();
+    let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
+    let em = EmSpec {
+        iterations: 5,
+        ..EmSpec::default()
+    };
+    let out = fit(&mut model, &data, None, &spec.init, 3, &em, &mut Silent).unwrap();
+    let floor = out
+        .best
+        .warnings
+        .iter()
+        .find(|w| matches!(w, EmWarning::VarianceAtFloor { .. }));
+    assert!(
+        matches!(
+            floor,
+            Some(EmWarning::VarianceAtFloor {
+                identical_actions: true,
+                raised: 1,
+                dims: 1,
+                ..
+            })
+        ),
+        "{:?}",
+        out.best.warnings
+    );
 }
 
 #[test]

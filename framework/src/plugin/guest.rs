@@ -370,6 +370,7 @@ fn report_json(r: &crate::component::FitReport) -> Value {
         "converged": r.converged,
         "objective": r.objective,
         "kept_parameters": r.kept_parameters,
+        "notes": r.notes.iter().map(super::host::note_to_json).collect::<Vec<_>>(),
     })
 }
 

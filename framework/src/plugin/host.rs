@@ -23,7 +23,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use crate::component::{
-    Activation, FeatureMap, FitReport, Parametric, SampleWeights, SubPolicy, Termination,
+    Activation, FeatureMap, FitNote, FitReport, Parametric, SampleWeights, SubPolicy, Termination,
 };
 use crate::data::{Action, Actions, Dataset};
 use crate::env::{Environment, Step};
@@ -706,8 +706,37 @@ impl Foreign {
             converged: v["converged"].as_bool().unwrap_or(false),
             objective: v["objective"].as_f64(),
             kept_parameters: v["kept_parameters"].as_bool().unwrap_or(false),
-            notes: Vec::new(),
+            notes: v["notes"]
+                .as_array()
+                .map(|notes| notes.iter().filter_map(note_from_json).collect())
+                .unwrap_or_default(),
         })
+    }
+}
+
+/// A fit note as it crosses the boundary in a fit report's JSON.
+pub(crate) fn note_to_json(note: &FitNote) -> Value {
+    match note {
+        FitNote::VarianceAtFloor {
+            raised,
+            dims,
+            floor,
+        } => json!({
+            "kind": "variance_at_floor", "raised": raised, "dims": dims, "floor": floor,
+        }),
+    }
+}
+
+/// The fit note of [`note_to_json`]; `None` for a kind this host does not know (a plugin built
+/// against a later framework may send more).
+fn note_from_json(v: &Value) -> Option<FitNote> {
+    match v["kind"].as_str()? {
+        "variance_at_floor" => Some(FitNote::VarianceAtFloor {
+            raised: usize::try_from(v["raised"].as_u64()?).ok()?,
+            dims: usize::try_from(v["dims"].as_u64()?).ok()?,
+            floor: v["floor"].as_f64()?,
+        }),
+        _ => None,
     }
 }
 
