@@ -348,10 +348,11 @@ fn backward_factor<L: Lanes>([ps, pw, beta, ps_next, b_next]: [L; 5], s: L, r: L
 /// last K mod 4 options then run as one more lane group padded with options that cannot occur
 /// (log-likelihood −∞, activation, termination and mass 0), which add exact zeros to every sum.
 ///
-/// What step t + 1 waits for is kept short: the exponentials of step t + 1 are computed while
-/// step t's sums are reduced ([`prepare`] runs one step ahead), the horizontal sums leave their
-/// total in every lane ([`Lanes::sum_all`]), the scale g_t is read from c_t's exponent bits in
-/// the vector unit ([`Lanes::exponent_scale`]) and multiplies the sums after their reduction.
+/// What step t + 1 waits for is kept short: the exponentials of later steps are computed while
+/// step t's sums are reduced ([`prepare`] runs [`LOOKAHEAD`] steps ahead), the horizontal sums
+/// leave their total in every lane ([`Lanes::sum_all`]), the scale g_t is read from c_t's
+/// exponent bits in the vector unit ([`Lanes::exponent_scale`]) and multiplies the sums after
+/// their reduction.
 /// The backward pass divides nothing on its path: it carries Σ_o η_t ℓ̃_t B_t.
 #[inline(always)]
 fn kernel<L: Lanes, const TAIL: bool>(
