@@ -45,6 +45,20 @@ fn random_tables(
     OptionTables::new(t_len, k, log_lik, act, term).expect("random tables are valid")
 }
 
+/// p(o_t, b_t | o_{t-1}) of one step t ≥ 1 of a path (Eq. 1): a termination and a new
+/// activation, or the option continued.
+fn transition(tab: &OptionTables, t: usize, prev: usize, o: usize, term: bool) -> f64 {
+    let r = tab.as_ref();
+    let beta = r.termination[t * r.options + prev];
+    if term {
+        beta * r.activation[t * r.options + o]
+    } else if o == prev {
+        1.0 - beta
+    } else {
+        0.0
+    }
+}
+
 /// The joint probability of one latent path, straight from Eqs. 1 and 4.
 fn path_prob(tab: &OptionTables, options: &[usize], terms: &[bool]) -> f64 {
     let r = tab.as_ref();
@@ -52,15 +66,7 @@ fn path_prob(tab: &OptionTables, options: &[usize], terms: &[bool]) -> f64 {
     let mut p = r.activation[options[0]] * r.log_lik[options[0]].exp();
     for t in 1..r.steps {
         let (prev, o) = (options[t - 1], options[t]);
-        let beta = r.termination[t * k + prev];
-        let step = if terms[t] {
-            beta * r.activation[t * k + o]
-        } else if o == prev {
-            1.0 - beta
-        } else {
-            0.0
-        };
-        p *= step * r.log_lik[t * k + o].exp();
+        p *= transition(tab, t, prev, o, terms[t]) * r.log_lik[t * k + o].exp();
     }
     p
 }
@@ -421,15 +427,7 @@ fn path_log_prob(tab: &OptionTables, options: &[usize], terms: &[bool]) -> f64 {
     let mut lp = r.activation[options[0]].ln() + r.log_lik[options[0]];
     for t in 1..r.steps {
         let (prev, o) = (options[t - 1], options[t]);
-        let beta = r.termination[t * k + prev];
-        let step = if terms[t] {
-            beta * r.activation[t * k + o]
-        } else if o == prev {
-            1.0 - beta
-        } else {
-            0.0
-        };
-        lp += step.ln() + r.log_lik[t * k + o];
+        lp += transition(tab, t, prev, o, terms[t]).ln() + r.log_lik[t * k + o];
     }
     lp
 }

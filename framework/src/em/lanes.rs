@@ -9,9 +9,10 @@
 //! the vector and the portable code, hence this small module.
 #![allow(unsafe_code)]
 
-/// The lane-wise arithmetic of the exponential: IEEE operations, one rounding each (`mul_add`
-/// one rounding in all), so that implementations agree bit for bit.
-pub trait Arith: Copy {
+/// Four f64 lanes and the operations the E-step needs. Every method is lane-wise IEEE arithmetic
+/// (one rounding per operation, `mul_add` one rounding in all), so implementations agree bit for
+/// bit.
+pub trait Lanes: Copy {
     /// Every lane `v`.
     fn splat(v: f64) -> Self;
     /// Lane-wise `+`.
@@ -30,12 +31,7 @@ pub trait Arith: Copy {
     fn where_positive(self, m: Self) -> Self;
     /// 2^j for lanes holding integers j in [−1022, 1023], from the exponent bits.
     fn pow2(self) -> Self;
-}
 
-/// Four f64 lanes and the operations the E-step needs. Every method is lane-wise IEEE arithmetic
-/// (one rounding per operation, `mul_add` one rounding in all), so implementations agree bit for
-/// bit.
-pub trait Lanes: Arith {
     /// Lanes from four values.
     fn load(s: &[f64; 4]) -> Self;
     /// Writes the lanes.
@@ -87,7 +83,7 @@ fn zip4(a: [f64; 4], b: [f64; 4], f: impl Fn(f64, f64) -> f64) -> Portable {
     Portable([f(a[0], b[0]), f(a[1], b[1]), f(a[2], b[2]), f(a[3], b[3])])
 }
 
-impl Arith for Portable {
+impl Lanes for Portable {
     #[inline(always)]
     fn splat(v: f64) -> Self {
         Portable([v; 4])
@@ -126,9 +122,7 @@ impl Arith for Portable {
         let p = |j: f64| f64::from_bits((j + (1023.0 + ROUND)).to_bits() << 52);
         Portable(self.0.map(p))
     }
-}
 
-impl Lanes for Portable {
     #[inline(always)]
     fn load(s: &[f64; 4]) -> Self {
         Portable(*s)
@@ -194,7 +188,7 @@ pub use avx2::Avx2;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Arith, EXPONENT_BITS, Lanes, ROUND, SCALE_BITS};
+    use super::{EXPONENT_BITS, Lanes, ROUND, SCALE_BITS};
     use std::arch::x86_64::*;
 
     /// Lane masks selecting the first 0, 1, 2, 3 or 4 lanes.
@@ -223,7 +217,7 @@ mod avx2 {
     // SAFETY (every method): the intrinsics need AVX2 and FMA, which the caller established by
     // run-time detection before entering the `target_feature` function these are inlined into;
     // loads and stores go through `&[f64; 4]`, so they are in bounds.
-    impl Arith for Avx2 {
+    impl Lanes for Avx2 {
         #[inline(always)]
         fn splat(v: f64) -> Self {
             unsafe { Avx2(_mm256_set1_pd(v)) }
@@ -269,9 +263,7 @@ mod avx2 {
                 )))
             }
         }
-    }
 
-    impl Lanes for Avx2 {
         #[inline(always)]
         fn load(s: &[f64; 4]) -> Self {
             unsafe { Avx2(_mm256_loadu_pd(s.as_ptr())) }
@@ -384,7 +376,7 @@ const INV_FACTORIAL: [f64; 14] = [
 /// step's most likely option's changes no posterior, while subnormal arithmetic runs one to two
 /// orders of magnitude slower on x86 (every impossible action, log-likelihood −∞, would pay it).
 #[inline(always)]
-pub fn exp_neg<L: Arith>(x: L) -> L {
+pub fn exp_neg<L: Lanes>(x: L) -> L {
     let s = L::splat;
     let c = |i: usize| s(INV_FACTORIAL[i]);
     let keep = x.add(s(708.0));
