@@ -239,7 +239,7 @@ fn em_fits_a_model_with_the_plugin_sub_policy() {
         &mut Silent,
     )
     .unwrap();
-    let lls: Vec<f64> = out.best.history.iter().map(|r| r.log_likelihood).collect();
+    let lls: Vec<f64> = out.history.iter().map(|r| r.log_likelihood).collect();
     for w in lls.windows(2) {
         assert!(
             w[1] >= w[0] - 1e-6 * w[0].abs(),
@@ -311,7 +311,6 @@ fn a_plugin_fits_notes_reach_the_em_warnings() {
     };
     let out = fit(&mut model, &data, None, &spec.init, 3, &em, &mut Silent).unwrap();
     let floor = out
-        .best
         .warnings
         .iter()
         .find(|w| matches!(w, EmWarning::VarianceAtFloor { .. }));
@@ -326,7 +325,7 @@ fn a_plugin_fits_notes_reach_the_em_warnings() {
             })
         ),
         "{:?}",
-        out.best.warnings
+        out.warnings
     );
 }
 

@@ -145,7 +145,7 @@ fn fit_spec(spec: &Value, data: &Dataset) -> (OptionModel, EmOutcome) {
         &mut Silent,
     )
     .unwrap();
-    (model, fitted.best)
+    (model, fitted)
 }
 
 /// A continuous model: softmax activation, logistic terminations and linear-Gaussian

@@ -120,7 +120,7 @@ pub struct FitReport {
     /// True when there was no data (zero mass) and the parameters were kept.
     pub kept_parameters: bool,
     /// What the data could not support and how the fit handled it (the EM engine turns these
-    /// into [`EmWarning`](crate::em::EmWarning)s). Carried across the plugin boundary (a host
+    /// into the warnings of its outcome, `em::EmWarning`). Carried across the plugin boundary (a host
     /// drops a note kind it does not know).
     pub notes: Vec<FitNote>,
 }

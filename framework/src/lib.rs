@@ -27,22 +27,34 @@
 //! assert_eq!(s.dim(), 1);
 //! ```
 
+// The modules form layers that point one way; `tests/layers.rs` lists them, lowest first, and
+// fails on any use of a higher layer (so there is no cycle). The core (always compiled) is what
+// a component, environment, weighter or plugin crate implements against; the engine, the plugin
+// host and the conformance kit are features.
 pub mod component;
+#[cfg(feature = "conformance")]
 pub mod conformance;
 pub mod data;
+#[cfg(feature = "engine")]
 pub mod em;
 pub mod env;
 pub mod error;
+#[cfg(feature = "engine")]
 pub mod graph;
 pub mod interrupt;
 pub mod io;
+#[cfg(feature = "engine")]
 pub mod model;
 pub mod plugin;
+#[cfg(feature = "engine")]
 pub mod policy;
 pub mod registry;
 pub mod rng;
+pub mod settings;
 pub mod space;
 pub mod spec;
+#[cfg(feature = "engine")]
+pub mod tables;
 pub mod weighter;
 
 pub use component::{
@@ -51,6 +63,7 @@ pub use component::{
 pub use data::{Action, Actions, Dataset, Trajectory};
 pub use env::{Environment, Step};
 pub use error::{Error, Result};
+#[cfg(feature = "engine")]
 pub use model::OptionModel;
 pub use registry::{Origin, Registry};
 pub use space::Space;
@@ -62,6 +75,7 @@ pub use weighter::{RlWeights, Weighter};
 pub use nalgebra;
 pub use rand;
 pub use rand_distr;
+pub use schemars;
 pub use serde;
 pub use serde_json;
 

@@ -9,13 +9,13 @@ use serde_json::{Map, Value};
 
 use crate::component::{Activation, ComponentContext, SubPolicy, Termination};
 use crate::data::{Actions, Dataset};
-use crate::em::tables::OptionTables;
 use crate::error::{DataError, Error, Result, SpecError};
 use crate::graph::{FeatureGraph, FeatureSet, NodeRef, STATE};
 use crate::io::{Overwrite, read_text, write_atomic};
 use crate::registry::{Registry, split_kind};
 use crate::space::Space;
 use crate::spec::{EmSpec, InitSpec, MAX_OPTIONS, MODEL_FORMAT, MODEL_VERSION, ModelSpec};
+use crate::tables::OptionTables;
 
 /// A component bound to the feature node it reads.
 #[derive(Debug)]

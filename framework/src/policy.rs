@@ -9,6 +9,7 @@ use crate::data::{Action, Actions, Latent, Trajectory};
 use crate::env::Environment;
 use crate::error::{Error, Result};
 use crate::model::OptionModel;
+pub use crate::rng::sample_index;
 
 /// How the sub-policy's action is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,19 +30,6 @@ pub struct Decision {
     pub option: usize,
     /// The action.
     pub action: Action,
-}
-
-/// Draws an index from a discrete distribution given as probabilities (summing to about 1).
-pub fn sample_index(probs: &[f64], rng: &mut dyn Rng) -> usize {
-    let total: f64 = probs.iter().sum();
-    let mut u = rng.random::<f64>() * total;
-    for (i, p) in probs.iter().enumerate() {
-        if u < *p {
-            return i;
-        }
-        u -= p;
-    }
-    probs.iter().rposition(|p| *p > 0.0).unwrap_or(0)
 }
 
 impl OptionModel {

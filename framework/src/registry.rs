@@ -22,6 +22,7 @@ use crate::component::{
 };
 use crate::env::Environment;
 use crate::error::{RegistryError, Result, SpecError};
+use crate::settings::{KindSettings, family};
 use crate::space::Space;
 use crate::weighter::Weighter;
 
@@ -162,6 +163,9 @@ pub struct Entry<F> {
     pub origin: Origin,
     /// One line saying what it is.
     pub summary: String,
+    /// The JSON Schema of the kind's spec object, when the kind publishes one (every built-in
+    /// kind does, from its [`KindSettings`]; a plugin kind may).
+    pub schema: Option<Value>,
 }
 
 /// The kinds of one trait family.
@@ -214,6 +218,21 @@ impl<F: Clone> Family<F> {
     /// The family's name.
     pub fn name(&self) -> &'static str {
         self.name
+    }
+
+    fn set_schema(&mut self, kind: &str, schema: Value) -> Result<(), RegistryError> {
+        let known = self.known();
+        let entry = self
+            .entries
+            .get_mut(kind)
+            .ok_or_else(|| RegistryError::UnknownKind {
+                place: "schema".into(),
+                family: self.name,
+                kind: kind.to_string(),
+                known,
+            })?;
+        entry.schema = Some(schema);
+        Ok(())
     }
 }
 
@@ -434,8 +453,40 @@ macro_rules! register_fn {
                     factory: Arc::new(factory),
                     origin: self.origin.clone(),
                     summary: summary.to_string(),
+                    schema: None,
                 },
             )
+        }
+    };
+}
+
+macro_rules! typed_register_fn {
+    ($fn_name:ident, $untyped:ident, $family:ident, $marker:ty, $trait_obj:ty, $ctx:ty) => {
+        /// Registers the kind `S::KIND` (prefixed `namespace/` for a plugin) with a one-line
+        /// summary and the JSON Schema of its settings. The registry parses each spec object
+        /// into `S` (errors name the place and the field), runs [`KindSettings::check`], then
+        /// calls `factory`.
+        pub fn $fn_name<S>(
+            &mut self,
+            summary: &str,
+            factory: impl Fn(S, &$ctx) -> Result<$trait_obj> + Send + Sync + 'static,
+        ) -> Result<(), RegistryError>
+        where
+            S: KindSettings<Family = $marker>,
+        {
+            self.$untyped(S::KIND, summary, move |params, ctx| {
+                let settings: S = params.parse()?;
+                settings.check(params.place())?;
+                factory(settings, ctx)
+            })?;
+            let name = self.full_name(S::KIND)?;
+            let mut schema = crate::settings::object_schema::<S>();
+            crate::settings::with_type_and_link(
+                &mut schema,
+                &name,
+                <$marker as crate::settings::Family>::LINK,
+            );
+            self.registry.$family.set_schema(&name, schema)
         }
     };
 }
@@ -480,6 +531,86 @@ impl Registrar<'_> {
         EnvironmentContext
     );
     register_fn!(weighter, weighters, Box<dyn Weighter>, WeighterContext);
+
+    typed_register_fn!(
+        typed_feature_map,
+        feature_map,
+        feature_maps,
+        family::FeatureMap,
+        Box<dyn FeatureMap>,
+        FeatureContext
+    );
+    typed_register_fn!(
+        typed_activation,
+        activation,
+        activations,
+        family::Activation,
+        Box<dyn Activation>,
+        ComponentContext
+    );
+    typed_register_fn!(
+        typed_termination,
+        termination,
+        terminations,
+        family::Termination,
+        Box<dyn Termination>,
+        ComponentContext
+    );
+    typed_register_fn!(
+        typed_sub_policy,
+        sub_policy,
+        sub_policies,
+        family::SubPolicy,
+        Box<dyn SubPolicy>,
+        ComponentContext
+    );
+    typed_register_fn!(
+        typed_environment,
+        environment,
+        environments,
+        family::Environment,
+        Box<dyn Environment>,
+        EnvironmentContext
+    );
+    typed_register_fn!(
+        typed_weighter,
+        weighter,
+        weighters,
+        family::Weighter,
+        Box<dyn Weighter>,
+        WeighterContext
+    );
+
+    /// Attaches a JSON Schema to a kind registered through this registrar (`kind` without the
+    /// namespace), e.g. one a plugin declares for its own kind. `family` is a family's name
+    /// (`feature map`, `activation`, `termination`, `sub_policy`, `environment`, `weighter`).
+    pub fn schema(&mut self, family: &str, kind: &str, schema: Value) -> Result<(), RegistryError> {
+        let name = self.full_name(kind)?;
+        let r = &mut *self.registry;
+        match family {
+            "feature map" => r.feature_maps.set_schema(&name, schema),
+            "activation" => r.activations.set_schema(&name, schema),
+            "termination" => r.terminations.set_schema(&name, schema),
+            "sub_policy" => r.sub_policies.set_schema(&name, schema),
+            "environment" => r.environments.set_schema(&name, schema),
+            "weighter" => r.weighters.set_schema(&name, schema),
+            other => Err(RegistryError::UnknownKind {
+                place: "schema".into(),
+                family: "family",
+                kind: other.to_string(),
+                known: [
+                    "feature map",
+                    "activation",
+                    "termination",
+                    "sub_policy",
+                    "environment",
+                    "weighter",
+                ]
+                .map(String::from)
+                .to_vec(),
+            }),
+        }
+    }
 }
 
 /// Splits a spec object into its kind and its remaining fields, dropping the graph link field

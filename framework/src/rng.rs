@@ -4,8 +4,8 @@
 //! rollouts, ...) draws from its own ChaCha8 stream of that seed, so results do not depend on the
 //! order in which threads run.
 
-use rand::SeedableRng;
 pub use rand::rngs::ChaCha8Rng;
+use rand::{Rng, RngExt, SeedableRng};
 
 /// The generator for `seed`, stream `stream`.
 pub fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -20,4 +20,17 @@ pub mod streams {
     pub const INIT: u64 = 1;
     /// Rollouts: episode `i` uses `ROLLOUT_BASE + i`.
     pub const ROLLOUT_BASE: u64 = 1 << 32;
+}
+
+/// Draws an index from a discrete distribution given as probabilities (summing to about 1).
+pub fn sample_index(probs: &[f64], rng: &mut dyn Rng) -> usize {
+    let total: f64 = probs.iter().sum();
+    let mut u = rng.random::<f64>() * total;
+    for (i, p) in probs.iter().enumerate() {
+        if u < *p {
+            return i;
+        }
+        u -= p;
+    }
+    probs.iter().rposition(|p| *p > 0.0).unwrap_or(0)
 }

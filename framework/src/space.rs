@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::DataError;
 
 /// A space of states or actions.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(try_from = "RawSpace", into = "RawSpace")]
 pub enum Space {
     /// The integers `0..n`, stored as one column of whole numbers.
@@ -203,14 +203,20 @@ impl RowError {
 }
 
 /// The JSON form of a space: `null` for an unbounded side.
-#[derive(Serialize, Deserialize)]
+#[derive(Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 enum RawSpace {
+    /// `n` values, 0 … n − 1.
     Discrete {
+        /// The number of values, a whole number ≥ 1.
+        #[schemars(range(min = 1))]
         n: usize,
     },
+    /// A box of real vectors; `null` for an unbounded side.
     Box {
+        /// Lower bounds per dimension (`null`: unbounded).
         low: Vec<Option<f64>>,
+        /// Upper bounds per dimension (`null`: unbounded).
         high: Vec<Option<f64>>,
     },
 }

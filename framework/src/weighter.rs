@@ -11,9 +11,7 @@ use serde_json::Value;
 use nalgebra::DMatrix;
 
 use crate::data::Dataset;
-use crate::em::{PreparedData, e_step};
 use crate::error::{Error, Result};
-use crate::model::OptionModel;
 use crate::space::Space;
 
 /// The RL weights of a batch, as log-weights: advantages of ±70 give weights spanning 60 orders of
@@ -110,40 +108,6 @@ pub trait ModelView {
     /// p(o_t = o | τ) for every step of every trajectory of `batch` (one `T_i × K` matrix each),
     /// from the structured forward–backward recursion.
     fn option_posteriors(&self, batch: &Dataset) -> Result<Vec<DMatrix<f64>>>;
-}
-
-impl ModelView for OptionModel {
-    fn options(&self) -> usize {
-        OptionModel::options(self)
-    }
-
-    fn observation_space(&self) -> &Space {
-        OptionModel::observation_space(self)
-    }
-
-    fn action_space(&self) -> &Space {
-        OptionModel::action_space(self)
-    }
-
-    fn node_features(
-        &self,
-        node: &str,
-        states: &DMatrix<f64>,
-        place: &str,
-    ) -> Result<DMatrix<f64>> {
-        let r = self.graph().resolve(node, place)?;
-        Ok(self.features(states)?.get(r).clone())
-    }
-
-    fn option_posteriors(&self, batch: &Dataset) -> Result<Vec<DMatrix<f64>>> {
-        let prepared = PreparedData::new(self, batch)?;
-        let e = e_step(self, &prepared)?;
-        let k = OptionModel::options(self);
-        Ok(e.posteriors
-            .iter()
-            .map(|p| DMatrix::from_fn(p.steps(), k, |t, o| p.option_marginal(t, o)))
-            .collect())
-    }
 }
 
 /// A reinforcement learner that proposes RL weights for a batch of rollouts.

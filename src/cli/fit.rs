@@ -77,7 +77,7 @@ pub fn run(
         &mut observer,
     )
     .map_err(|e| e.within(data_path.display()))?;
-    let outcome = fitted.best;
+    let outcome = fitted;
     if !quiet {
         for w in &outcome.warnings {
             eprintln!("warning: {w}");
@@ -91,8 +91,8 @@ pub fn run(
         "converged": outcome.converged,
         "log_likelihood": outcome.log_likelihood(),
         "log_likelihood_history": outcome.history.iter().map(|r| r.log_likelihood).collect::<Vec<_>>(),
-        "restart": fitted.restart,
-        "restart_log_likelihoods": fitted.log_likelihoods,
+        "restart": outcome.restart,
+        "restart_log_likelihoods": outcome.restart_log_likelihoods,
     });
     if !outcome.warnings.is_empty() {
         summary["warnings"] = json!(outcome.warning_messages());

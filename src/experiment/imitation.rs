@@ -228,7 +228,7 @@ pub fn run_job(
         &model_spec.em,
         &mut observer,
     )?;
-    let outcome = fitted.best.clone();
+    let outcome = fitted.clone();
     for w in &outcome.warnings {
         eprintln!("warning ({variant}, seed {seed}): {w}");
     }
@@ -239,8 +239,8 @@ pub fn run_job(
         "em_iterations": outcome.iterations(),
         "converged": outcome.converged,
         "log_likelihood": outcome.log_likelihood(),
-        "restart": fitted.restart,
-        "restart_log_likelihoods": fitted.log_likelihoods,
+        "restart": outcome.restart,
+        "restart_log_likelihoods": outcome.restart_log_likelihoods,
     });
     if !outcome.warnings.is_empty() {
         summary["warnings"] = json!(outcome.warning_messages());

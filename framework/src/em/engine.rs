@@ -37,10 +37,42 @@ pub struct IterationReport {
     pub seconds: f64,
 }
 
-/// Hooks into the EM loop (progress bars, metrics files, early stopping).
+/// What the observer hears before the first E-step.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EmStart {
+    /// Number of options K.
+    pub options: usize,
+    /// Number of trajectories.
+    pub trajectories: usize,
+    /// Number of steps of all trajectories.
+    pub steps: usize,
+    /// The most M-steps the loop may take.
+    pub max_iterations: usize,
+    /// True for reinforcement learning (RL weights multiply the M-step's weights).
+    pub weighted: bool,
+}
+
+/// Hooks into the EM loop (progress bars, metrics files, early stopping), after argmin's
+/// observers: `observe_init` before the first E-step, `observe_iteration` after every E-step,
+/// `observe_final` with the outcome. An error from any of them stops the loop and is returned.
+///
+/// A closure `FnMut(&IterationReport) -> Result<()>` is an observer of the iterations;
+/// [`Every`] thins one out.
 pub trait EmObserver {
-    /// Called after every E-step. An error stops the loop and is returned.
-    fn observe(&mut self, report: &IterationReport) -> Result<()>;
+    /// Called once, before the first E-step.
+    fn observe_init(&mut self, start: &EmStart) -> Result<()> {
+        let _ = start;
+        Ok(())
+    }
+
+    /// Called after every E-step.
+    fn observe_iteration(&mut self, report: &IterationReport) -> Result<()>;
+
+    /// Called once with the outcome, after the last E-step.
+    fn observe_final(&mut self, outcome: &EmOutcome) -> Result<()> {
+        let _ = outcome;
+        Ok(())
+    }
 }
 
 /// An observer that does nothing.
@@ -48,14 +80,52 @@ pub trait EmObserver {
 pub struct Silent;
 
 impl EmObserver for Silent {
-    fn observe(&mut self, _: &IterationReport) -> Result<()> {
+    fn observe_iteration(&mut self, _: &IterationReport) -> Result<()> {
         Ok(())
     }
 }
 
 impl<F: FnMut(&IterationReport) -> Result<()>> EmObserver for F {
-    fn observe(&mut self, report: &IterationReport) -> Result<()> {
+    fn observe_iteration(&mut self, report: &IterationReport) -> Result<()> {
         self(report)
+    }
+}
+
+/// Passes every `n`-th iteration report (0, n, 2n, …) to the inner observer, and its
+/// `observe_init` and `observe_final` calls always; `n = 0` passes no iteration report.
+#[derive(Debug, Clone)]
+pub struct Every<O> {
+    n: usize,
+    inner: O,
+}
+
+impl<O: EmObserver> Every<O> {
+    /// Thins `inner` out to every `n`-th iteration.
+    pub fn new(n: usize, inner: O) -> Self {
+        Every { n, inner }
+    }
+
+    /// The inner observer.
+    pub fn into_inner(self) -> O {
+        self.inner
+    }
+}
+
+impl<O: EmObserver> EmObserver for Every<O> {
+    fn observe_init(&mut self, start: &EmStart) -> Result<()> {
+        self.inner.observe_init(start)
+    }
+
+    fn observe_iteration(&mut self, report: &IterationReport) -> Result<()> {
+        if self.n > 0 && report.iteration % self.n == 0 {
+            self.inner.observe_iteration(report)
+        } else {
+            Ok(())
+        }
+    }
+
+    fn observe_final(&mut self, outcome: &EmOutcome) -> Result<()> {
+        self.inner.observe_final(outcome)
     }
 }
 
@@ -70,6 +140,10 @@ pub struct EmOutcome {
     /// What the data could not support, each kind once per option or node (see
     /// [`EmWarning`]); empty for a clean fit.
     pub warnings: Vec<EmWarning>,
+    /// Which of the `em.restarts` independent initialisations this run is (0 for one).
+    pub restart: usize,
+    /// The final log-likelihood of every restart (the kept one is the highest).
+    pub restart_log_likelihoods: Vec<f64>,
 }
 
 impl EmOutcome {
@@ -94,17 +168,6 @@ fn relative_change(previous: f64, current: f64) -> f64 {
     (current - previous).abs() / current.abs().max(1.0)
 }
 
-/// The result of [`fit`]: the kept run and the final log-likelihood of every restart.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FitOutcome {
-    /// The EM run whose parameters the model now holds.
-    pub best: EmOutcome,
-    /// Which restart it was.
-    pub restart: usize,
-    /// The final log-likelihood of each restart.
-    pub log_likelihoods: Vec<f64>,
-}
-
 /// Initialises the model and runs EM `em.restarts` times from independent initialisations
 /// (restart r draws from its own seed stream), keeping the run with the highest final
 /// log-likelihood. With one restart this is [`initialize`](crate::em::initialize) followed by
@@ -118,7 +181,7 @@ pub fn fit(
     seed: u64,
     em: &EmSpec,
     observer: &mut dyn EmObserver,
-) -> Result<FitOutcome> {
+) -> Result<EmOutcome> {
     em.validate()?;
     let prepared = PreparedData::new(model, data)?;
     if let Some(w) = weights {
@@ -126,13 +189,7 @@ pub fn fit(
     }
     if em.restarts == 1 {
         crate::em::init::initialize_restart(model, Some(data), init, seed, 0)?;
-        let best = run_em_prepared(model, &prepared, weights, em, observer)?;
-        let ll = best.log_likelihood();
-        return Ok(FitOutcome {
-            best,
-            restart: 0,
-            log_likelihoods: vec![ll],
-        });
+        return run_em_prepared(model, &prepared, weights, em, observer);
     }
     let start = model.snapshot();
     let mut best: Option<(f64, usize, EmOutcome, crate::model::ModelParameters)> = None;
@@ -147,17 +204,32 @@ pub fn fit(
             best = Some((ll, r, outcome, model.snapshot()));
         }
     }
-    let (_, restart, outcome, params) =
+    let (_, restart, mut outcome, params) =
         best.ok_or_else(|| crate::error::Error::input("fit", "no restart ran"))?;
     model.restore(&params)?;
+    outcome.restart = restart;
+    outcome.restart_log_likelihoods = log_likelihoods;
+    observer.observe_init(&start_of(model, &prepared, weights, em))?;
     for report in &outcome.history {
-        observer.observe(report)?;
+        observer.observe_iteration(report)?;
     }
-    Ok(FitOutcome {
-        best: outcome,
-        restart,
-        log_likelihoods,
-    })
+    observer.observe_final(&outcome)?;
+    Ok(outcome)
+}
+
+fn start_of(
+    model: &OptionModel,
+    data: &PreparedData,
+    weights: Option<&RlWeights>,
+    em: &EmSpec,
+) -> EmStart {
+    EmStart {
+        options: model.options(),
+        trajectories: data.trajectories(),
+        steps: data.total_steps(),
+        max_iterations: em.iterations,
+        weighted: weights.is_some(),
+    }
 }
 
 /// Runs EM on a data set (imitation learning when `weights` is `None`).
@@ -197,6 +269,7 @@ pub fn run_em_prepared(
     for w in data_warnings(model, data, weights) {
         push_unique(&mut warnings, w);
     }
+    observer.observe_init(&start_of(model, data, weights, em))?;
     // One set of posteriors, overwritten by every E-step (no T × 2K allocation per iteration).
     let mut estep = EStep::default();
     loop {
@@ -214,7 +287,7 @@ pub fn run_em_prepared(
             kept_options: std::mem::take(&mut kept),
             seconds: start.elapsed().as_secs_f64(),
         };
-        observer.observe(&report)?;
+        observer.observe_iteration(&report)?;
         history.push(report);
         if change.is_some_and(|c| c < em.tolerance) {
             converged = true;
@@ -233,9 +306,14 @@ pub fn run_em_prepared(
         kept = m.kept_options;
         iteration += 1;
     }
-    Ok(EmOutcome {
+    let log_likelihood = history.last().map_or(f64::NAN, |r| r.log_likelihood);
+    let outcome = EmOutcome {
         history,
         converged,
         warnings,
-    })
+        restart: 0,
+        restart_log_likelihoods: vec![log_likelihood],
+    };
+    observer.observe_final(&outcome)?;
+    Ok(outcome)
 }

@@ -6,10 +6,10 @@ use rayon::prelude::*;
 
 use crate::em::forward_backward::{Posterior, forward_backward_into};
 use crate::em::prepared::PreparedData;
-use crate::em::tables::OptionTables;
 use crate::em::viterbi::{ViterbiPath, viterbi};
 use crate::error::Result;
 use crate::model::OptionModel;
+use crate::tables::OptionTables;
 
 /// The posteriors of every trajectory and the total log-likelihood.
 #[derive(Debug, Clone, Default)]

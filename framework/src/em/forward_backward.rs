@@ -30,8 +30,8 @@
 //! multiplied by 2^64 together with its row (the step then counts 64 in e_t).
 
 use crate::em::lanes::{Lanes, Portable, exp_neg};
-use crate::em::tables::TablesRef;
 use crate::error::InferenceError;
+use crate::tables::TablesRef;
 
 /// The posterior γ_t(o, b) = p(o_t, b_t | τ) of one trajectory and its log-likelihood.
 ///

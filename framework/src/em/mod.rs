@@ -5,17 +5,19 @@
 pub mod engine;
 pub mod estep;
 pub mod fastexp;
+mod fit;
 pub mod forward_backward;
 pub mod init;
 pub(crate) mod lanes;
 pub mod mstep;
 pub mod prepared;
-pub mod tables;
+pub mod view;
 pub mod viterbi;
 pub mod warning;
 
+pub use crate::tables::{OptionTables, TablesRef};
 pub use engine::{
-    EmObserver, EmOutcome, FitOutcome, IterationReport, Silent, fit, run_em, run_em_prepared,
+    EmObserver, EmOutcome, EmStart, Every, IterationReport, Silent, fit, run_em, run_em_prepared,
 };
 pub use estep::{
     EStep, OptionStats, e_step, e_step_into, most_likely_paths, posteriors, posteriors_into,
@@ -24,6 +26,5 @@ pub use forward_backward::{Posterior, forward_backward, forward_backward_into};
 pub use init::{initialize, initialize_restart};
 pub use mstep::{MStepReport, m_step};
 pub use prepared::PreparedData;
-pub use tables::{OptionTables, TablesRef};
 pub use viterbi::{ViterbiPath, viterbi};
 pub use warning::{EmWarning, data_warnings};

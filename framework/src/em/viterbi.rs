@@ -7,8 +7,8 @@
 //! δ_t(o,1) = max_{o',b} [δ_{t-1}(o',b) + log β_t(o')] + log η_t(o) + log ℓ_t(o)
 //! ```
 
-use crate::em::tables::TablesRef;
 use crate::error::InferenceError;
+use crate::tables::TablesRef;
 
 /// The most likely latent path.
 #[derive(Debug, Clone, PartialEq)]

@@ -23,11 +23,14 @@ pub mod abi;
 pub mod buffers;
 pub mod declare;
 pub mod guest;
+#[cfg(feature = "host")]
 pub mod host;
+#[cfg(feature = "conformance")]
 pub mod testing;
 
 pub use abi::ABI_VERSION;
 pub use declare::{DeclaredKind, Factory, PluginDeclaration, Sample, family_name};
+#[cfg(feature = "host")]
 pub use host::{LoadedPlugin, PluginError, PluginKind, load_plugin, loaded_plugins};
 
 /// Exports a plugin: generates the two entry points a host looks for, from a function

@@ -24,11 +24,15 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::error::SpecError;
 use crate::space::Space;
+
+mod builder;
+pub use builder::ModelSpecBuilder;
 
 /// Name of the saved-model file format.
 pub const MODEL_FORMAT: &str = "optinf-model";
@@ -40,7 +44,7 @@ pub const MODEL_VERSION: u32 = 1;
 pub const MAX_OPTIONS: usize = 1_000;
 
 /// A model spec, or a saved model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSpec {
     /// `"optinf-model"` in a saved model; absent in a hand-written spec.
@@ -50,6 +54,7 @@ pub struct ModelSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub version: Option<u32>,
     /// Number of options K (at least 1, at most [`MAX_OPTIONS`]).
+    #[schemars(range(min = 1, max = 1000))]
     pub options: usize,
     /// Seed of the initialisation (and of anything else random in fitting).
     #[serde(default)]
@@ -85,7 +90,7 @@ pub struct ModelSpec {
 
 /// How options are initialised before the first E-step. Identical options stay identical under
 /// EM, so something must break the symmetry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum InitSpec {
     /// Use the components as built (e.g. a saved model's parameters).
@@ -130,7 +135,7 @@ impl Default for InitSpec {
 }
 
 /// EM settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EmSpec {
     /// The most M-steps to take.
