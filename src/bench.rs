@@ -16,6 +16,7 @@ use optinf_framework::em::{
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Error, Result};
 use optinf_framework::policy::ActionMode;
+use optinf_framework::rand_distr::{Distribution, StandardNormal};
 use optinf_framework::registry::{EnvironmentContext, Registry};
 use optinf_framework::rng::seeded;
 use optinf_framework::spec::EmSpec;
@@ -24,7 +25,6 @@ use optinf_rl::dual::{DualOptions, HiRepsProblem, RepsProblem};
 use optinf_rl::lspi::{LspiSettings, lspi_tabular};
 use optinf_rl::transitions::Transitions;
 use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
 use serde_json::{Map, Value, json};
 
 /// One measured figure.

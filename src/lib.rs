@@ -50,9 +50,10 @@ pub fn resolve_plugins(
         .collect()
 }
 
+// Moves into the program's crate (`cli/`) with the split of the suite into figure families.
+#[doc(hidden)]
 pub mod bench;
-pub mod fuzzing;
-pub mod plugin_check;
-
 pub mod experiment;
+#[cfg(feature = "plots")]
 pub mod plots;
+pub mod plugin_check;

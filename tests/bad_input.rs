@@ -50,7 +50,7 @@ fn built() -> &'static PathBuf {
     DIR.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.current_dir(env!("CARGO_MANIFEST_DIR"))
+        cmd.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
             .arg("build")
             .arg("--quiet");
         if !cfg!(debug_assertions) {
@@ -89,7 +89,7 @@ fn registry() -> Registry {
 }
 
 fn examples() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("examples")
 }
 
 fn scratch(name: &str) -> PathBuf {

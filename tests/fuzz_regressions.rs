@@ -1,19 +1,22 @@
 #![allow(clippy::unwrap_used)]
 //! Runs every fuzz input kept in the repository — the seeds (`fuzz/seeds/<target>/`), the
 //! minimised corpus (`fuzz/corpus/<target>/`) and the crash cases (`fuzz/regressions/<target>/`)
-//! — through the same functions as the cargo-fuzz targets (`optinf::fuzzing`), on stable Rust.
+//! — through the same functions as the cargo-fuzz targets (`fuzz/bodies.rs`), on stable Rust.
 //! Errors are fine; a panic fails the test, which lists every file that panicked.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+#[path = "../fuzz/bodies.rs"]
+mod fuzzing;
+
 type Target = fn(&[u8]) -> optinf::framework::Result<()>;
 
 const TARGETS: [(&str, Target); 3] = [
-    ("model_spec", optinf::fuzzing::model_spec),
-    ("demonstrations", optinf::fuzzing::demonstrations),
-    ("experiment_spec", optinf::fuzzing::experiment_spec),
+    ("model_spec", fuzzing::model_spec),
+    ("demonstrations", fuzzing::demonstrations),
+    ("experiment_spec", fuzzing::experiment_spec),
 ];
 
 fn files(dir: &Path) -> Vec<PathBuf> {

@@ -33,7 +33,7 @@ fn built() -> &'static PathBuf {
     DIR.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.current_dir(env!("CARGO_MANIFEST_DIR"))
+        cmd.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
             .arg("build")
             .arg("--quiet");
         if !cfg!(debug_assertions) {
@@ -572,8 +572,8 @@ fn a_panicking_or_nan_plugin_method_is_an_error_and_the_host_keeps_running() {
 /// the plugin's bounded sub-policy (quick variant), through `optinf run`.
 #[test]
 fn a_spec_names_its_plugin_and_uses_its_kind() {
-    let spec_path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/pendulum-imitation-plugin.json");
+    let spec_path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .join("experiments/pendulum-imitation-plugin.json");
     let mut spec: Value =
         serde_json::from_str(&std::fs::read_to_string(&spec_path).unwrap()).unwrap();
     spec["plugins"] = json!([lib("optinf_plugin_squashed_gaussian")]);

@@ -205,7 +205,7 @@ fn an_interrupted_run_resumes_to_the_uninterrupted_result() {
     let damaged = run(&spec, &cut, &["--resume"], 1);
     assert!(!damaged.status.success());
     let err = String::from_utf8_lossy(&damaged.stderr);
-    assert!(err.contains("`iterations` is missing"), "{err}");
+    assert!(err.contains("missing field `iterations`"), "{err}");
 
     // Resuming with another spec is refused.
     let other_dir = dir.join("other");
@@ -232,8 +232,8 @@ fn model_files_are_byte_identical_for_one_and_two_threads() {
 #[test]
 fn imitation_models_are_byte_identical_for_one_and_two_threads() {
     let dir = scratch("threads-imitation");
-    let spec =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("experiments/pendulum-imitation.json");
+    let spec = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .join("experiments/pendulum-imitation.json");
     let one = dir.join("one");
     let two = dir.join("two");
     for (out, threads) in [(&one, 1), (&two, 2)] {

@@ -20,13 +20,13 @@ use nalgebra::{DMatrix, DVector};
 use optinf_framework::data::{Action, Actions, Trajectory};
 use optinf_framework::em::{EmOutcome, EmWarning, PreparedData, Silent, e_step, m_step, run_em};
 use optinf_framework::policy::ActionMode;
+use optinf_framework::rand_distr::{Distribution, StandardNormal};
 use optinf_framework::registry::WeighterContext;
 use optinf_framework::rng::seeded;
 use optinf_framework::spec::EmSpec;
 use optinf_framework::{Dataset, OptionModel, RlWeights, Space};
 use optinf_rl::dual::{DualOptions, HiRepsProblem, RepsProblem};
 use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
 use serde_json::{Value, json};
 
 // ---------------------------------------------------------------------------------------------

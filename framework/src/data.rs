@@ -532,6 +532,10 @@ impl Dataset {
 
     fn parse_json(text: &str, place: &str) -> Result<Self> {
         let raw: RawDataset = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+        Dataset::from_raw(raw, place)
+    }
+
+    fn from_raw(raw: RawDataset, place: &str) -> Result<Self> {
         if raw.format != DEMONSTRATIONS_FORMAT {
             return Err(Error::Json {
                 place: place.into(),
@@ -667,6 +671,11 @@ impl Dataset {
 
     /// The demonstrations format as a JSON string.
     pub fn to_json_string(&self) -> String {
+        // Serialising plain numbers and strings cannot fail.
+        serde_json::to_string(&self.raw()).unwrap_or_default()
+    }
+
+    fn raw(&self) -> RawDataset {
         let trajectories = self
             .trajectories
             .iter()
@@ -691,15 +700,13 @@ impl Dataset {
                 }
             })
             .collect();
-        let raw = RawDataset {
+        RawDataset {
             format: DEMONSTRATIONS_FORMAT.into(),
             version: DEMONSTRATIONS_VERSION,
             observation_space: self.observation_space.clone(),
             action_space: self.action_space.clone(),
             trajectories,
-        };
-        // Serialising plain numbers and strings cannot fail.
-        serde_json::to_string(&raw).unwrap_or_default()
+        }
     }
 
     /// Writes the demonstrations file atomically; refuses to replace an existing file unless
@@ -709,9 +716,57 @@ impl Dataset {
     }
 }
 
+/// A data set serialises as the demonstrations format (the same JSON as a demonstrations file),
+/// so it can sit inside other JSON documents, such as a run folder's job records.
+impl Serialize for Dataset {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.raw().serialize(serializer)
+    }
+}
+
+/// Reads the demonstrations format with every check of [`Dataset::from_json_str`].
+impl<'de> Deserialize<'de> for Dataset {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let raw = RawDataset::deserialize(deserializer)?;
+        Dataset::from_raw(raw, "data set").map_err(serde::de::Error::custom)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn serde_is_the_demonstrations_format() {
+        let d = Dataset::new(
+            Space::discrete(3),
+            Space::discrete(2),
+            vec![
+                Trajectory::new(
+                    DMatrix::from_row_slice(2, 1, &[0.0, 2.0]),
+                    Actions::Discrete(vec![1, 0]),
+                )
+                .unwrap()
+                .with_rewards(vec![-1.0, 1.0])
+                .unwrap(),
+            ],
+        )
+        .unwrap();
+        let value = serde_json::to_value(&d).unwrap();
+        let text: Value = serde_json::from_str(&d.to_json_string()).unwrap();
+        assert_eq!(value, text);
+        let back: Dataset = serde_json::from_value(value.clone()).unwrap();
+        assert_eq!(back, d);
+        let mut bad = value;
+        bad["trajectories"][0]["states"][1] = serde_json::json!([7.0]);
+        let e = serde_json::from_value::<Dataset>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("trajectory 0, step 1") && e.contains("value 7"),
+            "{e}"
+        );
+    }
 
     fn small() -> Dataset {
         let t = Trajectory::from_rows(&[vec![0.0], vec![1.0]], Actions::Discrete(vec![1, 0]))

@@ -1,4 +1,5 @@
-//! Safe file output: atomic writes that never replace a file unless asked to.
+//! Files and JSON documents: atomic writes that never replace a file unless asked to, reading
+//! text, and the one mapping of a typed JSON read's error to the field it names.
 
 use std::fs;
 use std::io::Write;
@@ -92,4 +93,52 @@ mod tests {
         assert!(leftovers.is_empty());
         fs::remove_dir_all(&dir).unwrap();
     }
+}
+
+/// A typed JSON read that failed: the path of the field (`em.tolerance`, `trajectories[2].states`)
+/// and serde's message.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FieldError {
+    /// The field's path, `None` for the document itself.
+    pub path: Option<String>,
+    /// What was wrong.
+    pub message: String,
+}
+
+impl FieldError {
+    /// `"<place>: field `<path>`: <message>"`, or `"<place>: <message>"` for the document itself.
+    pub fn at(&self, place: &str) -> String {
+        match &self.path {
+            Some(p) => format!("{place}: field `{p}`: {}", self.message),
+            None => format!("{place}: {}", self.message),
+        }
+    }
+
+    /// `"field `<path>`: <message>"`, or the message alone for the document itself.
+    pub fn message_with_field(&self) -> String {
+        match &self.path {
+            Some(p) => format!("field `{p}`: {}", self.message),
+            None => self.message.clone(),
+        }
+    }
+}
+
+impl std::fmt::Display for FieldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message_with_field())
+    }
+}
+
+/// Deserialises `value` into `T`, naming the field that failed (the project's one use of
+/// `serde_path_to_error`; every typed read of a spec or record goes through it).
+pub fn from_value<T: serde::de::DeserializeOwned>(
+    value: serde_json::Value,
+) -> std::result::Result<T, FieldError> {
+    serde_path_to_error::deserialize::<_, T>(value).map_err(|e| {
+        let path = e.path().to_string();
+        FieldError {
+            path: (path != "." && !path.is_empty()).then_some(path),
+            message: e.into_inner().to_string(),
+        }
+    })
 }

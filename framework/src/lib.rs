@@ -50,6 +50,7 @@ pub mod plugin;
 pub mod policy;
 pub mod registry;
 pub mod rng;
+pub mod schema;
 pub mod settings;
 pub mod space;
 pub mod spec;

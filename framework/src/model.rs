@@ -291,18 +291,14 @@ impl OptionModel {
     /// Reads a spec (or a saved model) from a JSON value; `place` names the source in errors,
     /// which name the field.
     pub fn spec_from_value(value: Value, place: &str) -> Result<ModelSpec> {
-        serde_path_to_error::deserialize::<_, ModelSpec>(value).map_err(|e| {
-            let path = e.path().to_string();
-            Error::Json {
-                place: if path == "." {
-                    place.to_string()
-                } else {
-                    format!("{place}: field `{path}`")
-                },
-                line: 0,
-                column: 0,
-                message: e.into_inner().to_string(),
-            }
+        crate::io::from_value::<ModelSpec>(value).map_err(|e| Error::Json {
+            place: match &e.path {
+                Some(path) => format!("{place}: field `{path}`"),
+                None => place.to_string(),
+            },
+            line: 0,
+            column: 0,
+            message: e.message,
         })
     }
 

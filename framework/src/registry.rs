@@ -48,18 +48,11 @@ impl<'a> Params<'a> {
         } else {
             self.value.clone()
         };
-        serde_path_to_error::deserialize::<_, T>(value).map_err(|e| {
-            let path = e.path().to_string();
-            let inner = e.into_inner().to_string();
-            let message = if path == "." || path.is_empty() {
-                inner
-            } else {
-                format!("field `{path}`: {inner}")
-            };
+        crate::io::from_value::<T>(value).map_err(|e| {
             SpecError::InvalidParams {
                 place: self.place.to_string(),
                 kind: self.kind.to_string(),
-                message,
+                message: e.message_with_field(),
             }
             .into()
         })

@@ -19,7 +19,7 @@ const LAYERS: &[&[&str]] = &[
     &["data"],
     &["component", "env", "weighter", "settings"],
     &["registry", "spec"],
-    &["plugin"],
+    &["schema", "plugin"],
     // The engine (feature `engine`).
     &["tables"],
     &["graph"],

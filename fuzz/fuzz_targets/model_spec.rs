@@ -1,9 +1,12 @@
 #![no_main]
-//! Fuzz target `model_spec`: the body is [`optinf::fuzzing::model_spec`], shared with the stable regression
+//! Fuzz target `model_spec`: the body is `fuzz/bodies.rs`'s `model_spec`, shared with the stable regression
 //! test `tests/fuzz_regressions.rs`. Any `Err` is an acceptable answer; panics and hangs are bugs.
 
 use libfuzzer_sys::fuzz_target;
 
+#[path = "../bodies.rs"]
+mod fuzzing;
+
 fuzz_target!(|data: &[u8]| {
-    let _ = optinf::fuzzing::model_spec(data);
+    let _ = fuzzing::model_spec(data);
 });

@@ -119,3 +119,27 @@ pub fn evaluate(
         kept,
     ))
 }
+
+/// Kept rollouts as a data set over the spaces of `like` (`None` when there are none).
+pub fn rollout_set(
+    like: &optinf_framework::Dataset,
+    rollouts: Vec<Trajectory>,
+) -> Result<Option<optinf_framework::Dataset>> {
+    rollouts_over(like.observation_space(), like.action_space(), rollouts)
+}
+
+/// Kept rollouts as a data set over the given spaces (`None` when there are none).
+pub fn rollouts_over(
+    observation_space: &optinf_framework::Space,
+    action_space: &optinf_framework::Space,
+    rollouts: Vec<Trajectory>,
+) -> Result<Option<optinf_framework::Dataset>> {
+    if rollouts.is_empty() {
+        return Ok(None);
+    }
+    Ok(Some(optinf_framework::Dataset::new(
+        observation_space.clone(),
+        action_space.clone(),
+        rollouts,
+    )?))
+}

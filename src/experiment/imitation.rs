@@ -3,22 +3,21 @@
 
 use std::time::Instant;
 
-use optinf_framework::data::{Dataset, Trajectory};
+use optinf_framework::data::Dataset;
 use optinf_framework::em::{IterationReport, fit};
 use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::{EnvironmentContext, Registry, split_kind};
 use optinf_framework::{ModelSpec, OptionModel};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use super::evaluate::{Evaluation, evaluate};
-use super::saved::SavedJob;
+use super::evaluate::{Evaluation, evaluate, rollout_set};
 use super::spec::{DataSource, ExperimentSpec};
 
-/// One (variant, seed) job's results.
-#[derive(Debug, Clone)]
-pub struct JobResult {
-    /// Variant name (`options=3`, or `main`).
+/// The record of one (variant, seed) job, as the run folder keeps it (`jobs/<id>.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ImitationRecord {
+    /// Variant name (`options-3`, or `main`).
     pub variant: String,
     /// Seed.
     pub seed: u64,
@@ -26,56 +25,18 @@ pub struct JobResult {
     pub history: Vec<IterationReport>,
     /// Whether EM met its tolerance.
     pub converged: bool,
-    /// The fitted model (saved-model JSON).
-    pub model: String,
+    /// The fitted model (the saved-model format).
+    pub model: ModelSpec,
     /// The demonstrations.
     pub demonstrations: Dataset,
-    /// The first few evaluation rollouts (for plots).
-    pub rollouts: Vec<Trajectory>,
+    /// The first few evaluation rollouts (for plots), when there are any.
+    pub rollouts: Option<Dataset>,
     /// The evaluation.
     pub evaluation: Evaluation,
+    /// What the data could not support (EM's warnings).
+    pub warnings: Vec<String>,
     /// Wall time of the job.
     pub seconds: f64,
-}
-
-impl JobResult {
-    /// The result as JSON (data in the demonstrations format), for the run folder.
-    pub fn to_json(&self) -> Result<Value> {
-        let spaces = (
-            self.demonstrations.observation_space().clone(),
-            self.demonstrations.action_space().clone(),
-        );
-        let rollouts = Dataset::new(spaces.0, spaces.1, self.rollouts.clone())
-            .map(|d| d.to_json_string())
-            .ok();
-        Ok(json!({
-            "variant": self.variant,
-            "seed": self.seed,
-            "history": self.history,
-            "converged": self.converged,
-            "model": self.model,
-            "demonstrations": self.demonstrations.to_json_string(),
-            "rollouts": rollouts,
-            "evaluation": self.evaluation,
-            "seconds": self.seconds,
-        }))
-    }
-
-    /// A result written by [`JobResult::to_json`].
-    pub fn from_json(v: &Value) -> Result<Self> {
-        let job = SavedJob(v);
-        Ok(JobResult {
-            variant: job.field("variant")?,
-            seed: job.field("seed")?,
-            history: job.field("history")?,
-            converged: job.field("converged")?,
-            model: job.field("model")?,
-            demonstrations: job.dataset("demonstrations")?,
-            rollouts: job.rollouts()?,
-            evaluation: job.field("evaluation")?,
-            seconds: job.field("seconds")?,
-        })
-    }
 }
 
 /// Summary statistics of a job for the metrics file.
@@ -101,7 +62,7 @@ pub struct JobSummary {
     pub seconds: f64,
 }
 
-impl JobResult {
+impl ImitationRecord {
     /// The summary of this job.
     pub fn summary(&self) -> JobSummary {
         let lls: Vec<f64> = self.history.iter().map(|r| r.log_likelihood).collect();
@@ -181,7 +142,7 @@ pub fn run_job(
     variant: &str,
     seed: u64,
     file_data: Option<&Dataset>,
-) -> Result<JobResult> {
+) -> Result<ImitationRecord> {
     let start = Instant::now();
     let mut env = build_environment(registry, &spec.environment)?;
     let demonstrations = match (&spec.data, file_data) {
@@ -204,13 +165,7 @@ pub fn run_job(
         }
         (Some(DataSource::File { path }), None) => Dataset::read(path)?,
     };
-    let model_spec: ModelSpec =
-        serde_json::from_value(spec.model.clone()).map_err(|e| Error::Json {
-            place: "experiment model".into(),
-            line: 0,
-            column: 0,
-            message: e.to_string(),
-        })?;
+    let model_spec = OptionModel::spec_from_value(spec.model.clone(), "model")?;
     let mut model = OptionModel::for_data(&model_spec, registry, &demonstrations)?;
     let mut history = Vec::new();
     let mut observer = |r: &IterationReport| -> Result<()> {
@@ -228,10 +183,7 @@ pub fn run_job(
         &model_spec.em,
         &mut observer,
     )?;
-    let outcome = fitted.clone();
-    for w in &outcome.warnings {
-        eprintln!("warning ({variant}, seed {seed}): {w}");
-    }
+    let outcome = fitted;
     let mut summary = json!({
         "experiment": spec.name,
         "variant": variant,
@@ -254,15 +206,17 @@ pub fn run_job(
         seed,
         3,
     )?;
-    Ok(JobResult {
+    let rollouts = rollout_set(&demonstrations, rollouts)?;
+    Ok(ImitationRecord {
         variant: variant.to_string(),
         seed,
         history,
         converged: outcome.converged,
-        model: model.to_json_string(),
+        model: model.to_spec(),
         demonstrations,
         rollouts,
         evaluation,
+        warnings: outcome.warning_messages(),
         seconds: start.elapsed().as_secs_f64(),
     })
 }

@@ -3,85 +3,44 @@
 
 use std::time::Instant;
 
-use optinf_framework::data::Trajectory;
 use optinf_framework::em::initialize;
 use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::{Registry, WeighterContext, split_kind};
 use optinf_framework::{Dataset, ModelSpec, OptionModel, Space};
 use optinf_rl::rl_loop::{RlIteration, RlProgress, run_rl_from};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use super::evaluate::{Evaluation, evaluate};
+use super::evaluate::{Evaluation, evaluate, rollouts_over};
 use super::imitation::build_environment;
-use super::saved::SavedJob;
 use super::spec::ExperimentSpec;
 
-/// One (variant, seed) job's results.
-#[derive(Debug, Clone)]
-pub struct RlJobResult {
+/// The record of one (variant, seed) job, as the run folder keeps it (`jobs/<id>.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RlRecord {
     /// Variant name.
     pub variant: String,
     /// Seed.
     pub seed: u64,
     /// Every iteration's report.
     pub iterations: Vec<RlIteration>,
-    /// The final model (saved-model JSON).
-    pub model: String,
+    /// The final model (the saved-model format).
+    pub model: ModelSpec,
     /// The final evaluation.
     pub evaluation: Evaluation,
-    /// A few evaluation rollouts (for plots).
-    pub rollouts: Vec<Trajectory>,
+    /// A few evaluation rollouts (for plots), when there are any.
+    pub rollouts: Option<Dataset>,
     /// The optimal expected steps to goal of the environment, when known (grid worlds).
     pub optimal_steps: Option<f64>,
     /// The environment's observation space.
     pub observation_space: Space,
     /// The environment's action space.
     pub action_space: Space,
+    /// What the data could not support, each kind once per job with the RL iteration that
+    /// first raised it.
+    pub warnings: Vec<String>,
     /// Wall time.
     pub seconds: f64,
-}
-
-impl RlJobResult {
-    /// The result as JSON (trajectories in the demonstrations format), for the run folder.
-    pub fn to_json(&self) -> Result<Value> {
-        let rollouts = Dataset::new(
-            self.observation_space.clone(),
-            self.action_space.clone(),
-            self.rollouts.clone(),
-        )
-        .map(|d| d.to_json_string())
-        .ok();
-        Ok(json!({
-            "variant": self.variant,
-            "seed": self.seed,
-            "iterations": self.iterations,
-            "model": self.model,
-            "evaluation": self.evaluation,
-            "rollouts": rollouts,
-            "optimal_steps": self.optimal_steps,
-            "observation_space": self.observation_space,
-            "action_space": self.action_space,
-            "seconds": self.seconds,
-        }))
-    }
-
-    /// A result written by [`RlJobResult::to_json`].
-    pub fn from_json(v: &Value) -> Result<Self> {
-        let job = SavedJob(v);
-        Ok(RlJobResult {
-            variant: job.field("variant")?,
-            seed: job.field("seed")?,
-            iterations: job.field("iterations")?,
-            model: job.field("model")?,
-            evaluation: job.field("evaluation")?,
-            rollouts: job.rollouts()?,
-            optimal_steps: job.field("optimal_steps")?,
-            observation_space: job.field("observation_space")?,
-            action_space: job.field("action_space")?,
-            seconds: job.field("seconds")?,
-        })
-    }
 }
 
 /// A job's summary.
@@ -108,7 +67,7 @@ pub struct RlJobSummary {
 /// The factor on the optimal steps to goal that counts as "reached".
 pub const TARGET_FACTOR: f64 = 1.25;
 
-impl RlJobResult {
+impl RlRecord {
     /// The summary of this job.
     pub fn summary(&self) -> RlJobSummary {
         let reached_target_at = self.optimal_steps.and_then(|opt| {
@@ -173,7 +132,7 @@ pub fn run_job(
     spec: &ExperimentSpec,
     variant: &str,
     seed: u64,
-) -> Result<RlJobResult> {
+) -> Result<RlRecord> {
     run_job_checkpointed(registry, spec, variant, seed, None)
 }
 
@@ -185,7 +144,7 @@ pub fn run_job_checkpointed(
     variant: &str,
     seed: u64,
     checkpoint: Option<&std::path::Path>,
-) -> Result<RlJobResult> {
+) -> Result<RlRecord> {
     let start = Instant::now();
     let rl = spec
         .rl
@@ -199,13 +158,7 @@ pub fn run_job_checkpointed(
     })?;
     let make_env = || build_environment(registry, &spec.environment);
     let mut env = make_env()?;
-    let model_spec: ModelSpec =
-        serde_json::from_value(spec.model.clone()).map_err(|e| Error::Json {
-            place: "experiment model".into(),
-            line: 0,
-            column: 0,
-            message: e.to_string(),
-        })?;
+    let model_spec: ModelSpec = OptionModel::spec_from_value(spec.model.clone(), "model")?;
     let mut model = OptionModel::build(
         &model_spec,
         registry,
@@ -264,13 +217,11 @@ pub fn run_job_checkpointed(
     )?;
     // Each kind of warning once per job, at the first iteration that raised it.
     let mut warned: Vec<optinf_framework::em::EmWarning> = Vec::new();
+    let mut warnings = Vec::new();
     for it in &iterations {
         for w in &it.warnings {
             if !warned.iter().any(|x| x.same_subject(w)) {
-                eprintln!(
-                    "warning ({variant}, seed {seed}, RL iteration {}): {w}",
-                    it.iteration
-                );
+                warnings.push(format!("RL iteration {}: {w}", it.iteration));
                 warned.push(w.clone());
             }
         }
@@ -289,16 +240,19 @@ pub fn run_job_checkpointed(
         "seed": seed,
         "rl_iterations": iterations.len(),
     }));
-    Ok(RlJobResult {
+    let (observation_space, action_space) = (env.observation_space(), env.action_space());
+    let rollouts = rollouts_over(&observation_space, &action_space, rollouts)?;
+    Ok(RlRecord {
         variant: variant.to_string(),
         seed,
         iterations,
-        model: model.to_json_string(),
+        model: model.to_spec(),
         evaluation,
         rollouts,
         optimal_steps: optimal_steps(&spec.environment),
-        observation_space: env.observation_space(),
-        action_space: env.action_space(),
+        observation_space,
+        action_space,
+        warnings,
         seconds: start.elapsed().as_secs_f64(),
     })
 }

@@ -1,8 +1,9 @@
-//! The bodies of the fuzz targets (`fuzz/`, cargo-fuzz), as plain functions so that the
-//! regression test (`tests/fuzz_regressions.rs`) runs the same code on stable Rust.
+//! The bodies of the fuzz targets (cargo-fuzz, `fuzz_targets/`), as plain functions so that the
+//! regression test (`tests/fuzz_regressions.rs`, which includes this file) runs the same code on
+//! stable Rust. Included with `#[path]` by both, so the library publishes nothing for fuzzing.
 //!
 //! Each function takes arbitrary bytes and feeds them through one reader of the library: any
-//! [`Error`](optinf_framework::Error) is an acceptable answer to bad input; a panic, a hang or an
+//! [`Error`](optinf::framework::Error) is an acceptable answer to bad input; a panic, a hang or an
 //! unbounded allocation is a bug. When the input reads, the function exercises the result a
 //! little (E-step on a short trajectory, save → load round trip) and panics when a round trip
 //! does not give back what it saved.
@@ -12,19 +13,19 @@
 
 use std::sync::OnceLock;
 
-use nalgebra::DMatrix;
-use optinf_framework::data::{Actions, Dataset, Trajectory};
-use optinf_framework::em::{PreparedData, e_step, most_likely_paths};
-use optinf_framework::error::Result;
-use optinf_framework::registry::Registry;
-use optinf_framework::space::Space;
-use optinf_framework::{ModelSpec, OptionModel};
-use serde_json::{Value, json};
+use optinf::framework::data::{Actions, Dataset, Trajectory};
+use optinf::framework::em::{PreparedData, e_step, most_likely_paths};
+use optinf::framework::error::Result;
+use optinf::framework::nalgebra::DMatrix;
+use optinf::framework::registry::Registry;
+use optinf::framework::serde_json::{Value, json};
+use optinf::framework::space::Space;
+use optinf::framework::{ModelSpec, OptionModel};
 
 /// The built-in registry, built once per process.
 fn shared_registry() -> &'static Registry {
     static REGISTRY: OnceLock<Registry> = OnceLock::new();
-    REGISTRY.get_or_init(|| match crate::registry() {
+    REGISTRY.get_or_init(|| match optinf::registry() {
         Ok(r) => r,
         // The built-in kinds register without clashes (tested); an empty registry still fuzzes
         // the parsers.
@@ -169,8 +170,8 @@ fn model_for(data: &Dataset) -> Result<OptionModel> {
             "init": {"type": "none"},
         })
     };
-    let spec: ModelSpec = serde_json::from_value(spec).map_err(|e| {
-        optinf_framework::Error::input("fuzz model", format!("the built-in test spec: {e}"))
+    let spec: ModelSpec = optinf::framework::serde_json::from_value(spec).map_err(|e| {
+        optinf::framework::Error::input("fuzz model", format!("the built-in test spec: {e}"))
     })?;
     OptionModel::for_data(&spec, shared_registry(), data)
 }
@@ -195,8 +196,8 @@ pub fn demonstrations(bytes: &[u8]) -> Result<()> {
 }
 
 /// Fuzz target `experiment_spec`: bytes → UTF-8 → experiment spec JSON (as given and with its
-/// quick patch) → validated [`ExperimentSpec`](crate::experiment::spec::ExperimentSpec) →
-/// [`check_spec`](crate::experiment::check_spec), which expands the sweep variants and builds each
+/// quick patch) → validated [`ExperimentSpec`](optinf::experiment::spec::ExperimentSpec) →
+/// [`check_spec`](optinf::experiment::check_spec), which expands the sweep variants and builds each
 /// variant's environment and model. Specs whose environments (at any depth) name a map file are
 /// parsed and validated but not checked, so that the target never reads a file.
 pub fn experiment_spec(bytes: &[u8]) -> Result<()> {
@@ -206,9 +207,9 @@ pub fn experiment_spec(bytes: &[u8]) -> Result<()> {
     let mut first_error = None;
     for quick in [false, true] {
         let result = (|| {
-            let (spec, value) = crate::experiment::parse_spec_str(text, "fuzz", quick)?;
+            let (spec, value) = optinf::experiment::parse_spec_str(text, "fuzz", quick)?;
             if !mentions_key(&value, "map") {
-                crate::experiment::check_spec(shared_registry(), &spec, &value)?;
+                optinf::experiment::check_spec(shared_registry(), &spec, &value)?;
             }
             Ok(())
         })();

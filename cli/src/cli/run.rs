@@ -1,0 +1,106 @@
+//! `optinf run` and `optinf plot`: experiments into run folders.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use optinf::experiment::{JobRecord, RunObserver, RunOptions, plot, run as run_experiment};
+use optinf_framework::Error;
+
+/// The progress bar of a run (hidden when stderr is not a terminal) and its warnings, printed
+/// as each job finishes.
+struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    fn new(name: &str) -> Self {
+        let bar = if std::io::stderr().is_terminal() {
+            let b = ProgressBar::new(0);
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{spinner} {elapsed_precise} [{bar:30}] {pos}/{len} jobs {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+            b.set_message(name.to_string());
+            b
+        } else {
+            ProgressBar::hidden()
+        };
+        Progress { bar }
+    }
+}
+
+impl RunObserver for Progress {
+    fn planned(&self, jobs: usize, pending: usize) {
+        self.bar.set_length(jobs as u64);
+        self.bar.set_position((jobs - pending) as u64);
+    }
+
+    fn finished(&self, id: &str, outcome: Result<&JobRecord, &Error>) {
+        match outcome {
+            Ok(record) => {
+                for w in record.warnings() {
+                    self.bar.suspend(|| eprintln!("warning (job {id}): {w}"));
+                }
+            }
+            // The run's error names every failed job, on one line at the end.
+            Err(_) => {}
+        }
+        self.bar.inc(1);
+    }
+}
+
+pub fn run(
+    spec: &Path,
+    quick: bool,
+    out: Option<PathBuf>,
+    force: bool,
+    resume: bool,
+    plugins: &[PathBuf],
+) -> Result<(), Error> {
+    let progress = Arc::new(Progress::new(&spec.display().to_string()));
+    let options = RunOptions {
+        quick,
+        out,
+        force,
+        plugins: plugins.to_vec(),
+        resume,
+        observer: Some(progress.clone()),
+    };
+    let report = run_experiment(spec, &options);
+    progress.bar.finish_and_clear();
+    let report = report?;
+    let md = std::fs::read_to_string(report.folder.join("summary.md")).unwrap_or_default();
+    println!("{md}");
+    println!("run folder: {}", report.folder.display());
+    for p in &report.plots {
+        println!("plot: {}", p.display());
+    }
+    Ok(())
+}
+
+/// `optinf plugin check PATH`: the conformance kit on every kind of a plugin; an error (exit 1)
+/// when any check fails.
+pub fn check_plugin(path: &Path) -> Result<(), Error> {
+    let check = optinf::plugin_check::check_plugin(path)?;
+    print!("{}", check.table());
+    if check.passed() {
+        Ok(())
+    } else {
+        let failed = check.failures();
+        Err(Error::input(
+            format!("plugin check {}", path.display()),
+            format!("{failed} conformance checks failed (see the table above)"),
+        ))
+    }
+}
+
+pub fn redraw(folder: &Path) -> Result<(), Error> {
+    for p in plot(folder)? {
+        println!("plot: {}", p.display());
+    }
+    Ok(())
+}
