@@ -35,10 +35,37 @@
 //! assert!(registry.feature_maps().known().contains(&"polynomial".to_string()));
 //! ```
 
+/// Implements `Parametric` for a kind whose saved form and parameter vector are those of one
+/// field (a per-state table or a multinomial logit): `kind` is the kind's name and `place` names
+/// the kind in the input errors of `set_parameters`.
+macro_rules! parametric_from_field {
+    ($component:ty, $kind:literal, $field:ident, $place:expr) => {
+        impl optinf_framework::component::Parametric for $component {
+            fn kind(&self) -> &str {
+                $kind
+            }
+
+            fn to_spec(&self) -> serde_json::Value {
+                self.$field.to_spec()
+            }
+
+            fn parameters(&self) -> Vec<f64> {
+                self.$field.parameters()
+            }
+
+            fn set_parameters(&mut self, parameters: &[f64]) -> optinf_framework::Result<()> {
+                self.$field.set_parameters($place, parameters)
+            }
+        }
+    };
+}
+
 pub mod activation;
 pub mod features;
 pub mod glm;
+mod logit;
 pub mod sub_policy;
+mod table;
 pub mod termination;
 mod util;
 

@@ -22,19 +22,13 @@
 //! "tolerance": 1e-12, "weights": [[...], ...]}` (`weights`: K − 1 rows of d, as saved).
 
 use nalgebra::DMatrix;
-use optinf_framework::component::{
-    Activation, ComponentContext, FitReport, Parametric, SampleWeights,
-};
-use optinf_framework::error::{Result, SpecError};
+use optinf_framework::component::{Activation, ComponentContext, FitReport, SampleWeights};
+use optinf_framework::error::Result;
 use optinf_framework::registry::Params;
 use rand::Rng;
-use serde::Deserialize;
-use serde_json::{Value, json};
 
-use crate::glm::{
-    Multinomial, SolverSettings, check_targets, default_l2, default_max_iterations,
-    default_tolerance,
-};
+use crate::glm::{Multinomial, SolverSettings, check_targets};
+use crate::logit::{ClassNames, Logit, LogitSettings};
 use crate::util::check_input;
 
 const PLACE: &str = "softmax activation";
@@ -42,107 +36,53 @@ const PLACE: &str = "softmax activation";
 /// A multinomial-logit activation policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SoftmaxActivation {
-    model: Multinomial,
-    solver: SolverSettings,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Settings {
-    #[serde(default = "default_l2")]
-    l2: f64,
-    #[serde(default = "default_max_iterations")]
-    max_iterations: usize,
-    #[serde(default = "default_tolerance")]
-    tolerance: f64,
-    #[serde(default)]
-    weights: Option<Vec<Vec<f64>>>,
+    logit: Logit,
 }
 
 impl SoftmaxActivation {
     /// Uniform over `options` options on features of width `dim`.
     pub fn uniform(options: usize, dim: usize, solver: SolverSettings) -> Self {
         SoftmaxActivation {
-            model: Multinomial::zeros(options, dim),
-            solver,
+            logit: Logit::uniform(options, dim, solver),
         }
     }
 
     /// The underlying multinomial logit (weights, objective and gradient).
     pub fn model(&self) -> &Multinomial {
-        &self.model
+        &self.logit.model
     }
 
     /// The solver settings.
     pub fn solver(&self) -> &SolverSettings {
-        &self.solver
+        &self.logit.solver
     }
 
     /// The registry factory.
     pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
-        let s: Settings = params.parse()?;
-        let solver = SolverSettings {
-            l2: s.l2,
-            max_iterations: s.max_iterations,
-            tolerance: s.tolerance,
+        let s: LogitSettings = params.parse()?;
+        let names = ClassNames {
+            singular: "option",
+            count: "K",
         };
-        solver.validate(&ctx.place, params.kind())?;
-        let d = ctx.input_space.dim();
-        let k = ctx.options;
-        crate::util::check_size(&ctx.place, params.kind(), "options × features", k, d)?;
-        let mut a = SoftmaxActivation::uniform(k, d, solver);
-        if let Some(rows) = s.weights {
-            a.model = Multinomial::from_rows(k, d, &rows)
-                .filter(|m| m.weights().iter().all(|v| v.is_finite()))
-                .ok_or_else(|| SpecError::InvalidParams {
-                    place: ctx.place.clone(),
-                    kind: params.kind().to_string(),
-                    message: format!(
-                        "`weights` must be {} rows (options 0..K−1; the last option is the reference) of {d} finite numbers (the width of node `{}`)",
-                        k.saturating_sub(1),
-                        ctx.input_node
-                    ),
-                })?;
-        }
-        Ok(Box::new(a))
+        let logit = Logit::from_settings(s, ctx, params.kind(), ctx.options, names)?;
+        Ok(Box::new(SoftmaxActivation { logit }))
     }
 }
 
-impl Parametric for SoftmaxActivation {
-    fn kind(&self) -> &str {
-        "softmax"
-    }
-
-    fn to_spec(&self) -> Value {
-        json!({
-            "l2": self.solver.l2,
-            "max_iterations": self.solver.max_iterations,
-            "tolerance": self.solver.tolerance,
-            "weights": self.model.rows(),
-        })
-    }
-
-    fn parameters(&self) -> Vec<f64> {
-        self.model.flat()
-    }
-
-    fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
-        self.model.set_flat(PLACE, parameters)
-    }
-}
+parametric_from_field!(SoftmaxActivation, "softmax", logit, PLACE);
 
 impl Activation for SoftmaxActivation {
     fn options(&self) -> usize {
-        self.model.classes()
+        self.model().classes()
     }
 
     fn input_dim(&self) -> usize {
-        self.model.dim()
+        self.model().dim()
     }
 
     fn log_probs(&self, phi: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-        check_input(PLACE, phi, self.model.dim())?;
-        Ok(self.model.log_probs(phi))
+        check_input(PLACE, phi, self.model().dim())?;
+        Ok(self.model().log_probs(phi))
     }
 
     fn fit(
@@ -151,15 +91,21 @@ impl Activation for SoftmaxActivation {
         targets: &DMatrix<f64>,
         weights: SampleWeights<'_>,
     ) -> Result<FitReport> {
-        check_input(PLACE, phi, self.model.dim())?;
+        check_input(PLACE, phi, self.model().dim())?;
         weights.check(PLACE, phi.nrows())?;
-        check_targets(PLACE, targets, phi.nrows(), self.model.classes(), &weights)?;
+        check_targets(
+            PLACE,
+            targets,
+            phi.nrows(),
+            self.model().classes(),
+            &weights,
+        )?;
         let w = weights.normalized();
-        Ok(self.model.fit(phi, targets, &w, &self.solver))
+        Ok(self.logit.fit(phi, targets, &w))
     }
 
     fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
-        self.model.perturb(rng, scale);
+        self.logit.perturb(rng, scale);
         Ok(())
     }
 }

@@ -6,98 +6,50 @@
 //! weight keeps its row. Parameters (for damping): the n × K probabilities, row by row.
 
 use nalgebra::DMatrix;
-use optinf_framework::component::{
-    Activation, ComponentContext, FitReport, Parametric, SampleWeights,
-};
+use optinf_framework::component::{Activation, ComponentContext, FitReport, SampleWeights};
 use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::Params;
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
-use serde::Deserialize;
-use serde_json::{Value, json};
 
-use crate::util::{
-    check_pseudo_count, check_size, check_table, discrete_input, ln, set_table, state_indices,
-};
+use crate::table::{StateTable, TableSettings};
+use crate::util::discrete_input;
 
 const PLACE: &str = "tabular activation";
 
 /// A per-state categorical activation policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TabularActivation {
-    probs: Vec<Vec<f64>>,
-    pseudo_count: f64,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Settings {
-    #[serde(default = "default_pseudo_count")]
-    pseudo_count: f64,
-    #[serde(default)]
-    probs: Option<Vec<Vec<f64>>>,
-}
-
-fn default_pseudo_count() -> f64 {
-    0.01
+    table: StateTable,
 }
 
 impl TabularActivation {
     /// Uniform over `options` in each of `states` states.
     pub fn uniform(states: usize, options: usize, pseudo_count: f64) -> Self {
         TabularActivation {
-            probs: vec![vec![1.0 / options as f64; options]; states],
-            pseudo_count,
+            table: StateTable::uniform(states, options, pseudo_count),
         }
     }
 
     /// The probability table, one row per state.
     pub fn probs(&self) -> &[Vec<f64>] {
-        &self.probs
+        self.table.probs()
     }
 
     /// The registry factory.
     pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
-        let s: Settings = params.parse()?;
+        let s: TableSettings = params.parse()?;
         let n = discrete_input(ctx, "tabular activation")?;
-        check_size(
-            &ctx.place,
-            params.kind(),
-            "states × options",
-            n,
-            ctx.options,
-        )?;
-        check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
-        let mut a = TabularActivation::uniform(n, ctx.options, s.pseudo_count);
-        if let Some(p) = s.probs {
-            check_table(&ctx.place, params.kind(), &p, n, ctx.options)?;
-            a.probs = p;
-        }
-        Ok(Box::new(a))
+        let table =
+            StateTable::from_settings(s, ctx, params.kind(), "states × options", n, ctx.options)?;
+        Ok(Box::new(TabularActivation { table }))
     }
 }
 
-impl Parametric for TabularActivation {
-    fn kind(&self) -> &str {
-        "tabular"
-    }
-
-    fn to_spec(&self) -> Value {
-        json!({"pseudo_count": self.pseudo_count, "probs": self.probs})
-    }
-
-    fn parameters(&self) -> Vec<f64> {
-        self.probs.iter().flatten().copied().collect()
-    }
-
-    fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
-        set_table(PLACE, &mut self.probs, parameters)
-    }
-}
+parametric_from_field!(TabularActivation, "tabular", table, PLACE);
 
 impl Activation for TabularActivation {
     fn options(&self) -> usize {
-        self.probs.first().map_or(0, Vec::len)
+        self.table.outcomes()
     }
 
     fn input_dim(&self) -> usize {
@@ -105,10 +57,10 @@ impl Activation for TabularActivation {
     }
 
     fn log_probs(&self, phi: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-        let idx = state_indices(PLACE, phi, self.probs.len())?;
+        let idx = self.table.states_of(PLACE, phi)?;
         let k = self.options();
         Ok(DMatrix::from_fn(idx.len(), k, |t, o| {
-            ln(self.probs[idx[t]][o])
+            self.table.ln_prob(idx[t], o)
         }))
     }
 
@@ -118,7 +70,7 @@ impl Activation for TabularActivation {
         targets: &DMatrix<f64>,
         weights: SampleWeights<'_>,
     ) -> Result<FitReport> {
-        let idx = state_indices(PLACE, phi, self.probs.len())?;
+        let idx = self.table.states_of(PLACE, phi)?;
         weights.check(PLACE, idx.len())?;
         let k = self.options();
         if targets.nrows() != idx.len() || targets.ncols() != k {
@@ -136,41 +88,17 @@ impl Activation for TabularActivation {
             return Err(Error::input(PLACE, "targets must be finite probabilities"));
         }
         let w = weights.normalized();
-        let mut counts = vec![vec![0.0; k]; self.probs.len()];
-        for (t, &s) in idx.iter().enumerate() {
-            for o in 0..k {
-                counts[s][o] += w[t] * targets[(t, o)];
-            }
-        }
-        let c = self.pseudo_count;
-        let mut all_kept = true;
-        for (row, n) in self.probs.iter_mut().zip(&counts) {
-            let total: f64 = n.iter().sum();
-            if total <= 0.0 {
-                continue;
-            }
-            all_kept = false;
-            for (p, v) in row.iter_mut().zip(n) {
-                *p = (v + c) / (total + k as f64 * c);
-            }
-        }
-        Ok(if all_kept {
-            FitReport::kept()
-        } else {
-            FitReport::closed_form()
-        })
+        let w = w.as_slice();
+        let counts = idx
+            .iter()
+            .enumerate()
+            .flat_map(|(t, &s)| (0..k).map(move |o| (s, o, w[t] * targets[(t, o)])));
+        Ok(self.table.fit_counts(counts))
     }
 
     /// Multiplies every probability by exp(scale · ε), ε ~ N(0, 1), and renormalises each row.
     fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
-        for row in &mut self.probs {
-            for p in row.iter_mut() {
-                let e: f64 = StandardNormal.sample(rng);
-                *p *= (scale * e).exp();
-            }
-            let s: f64 = row.iter().sum();
-            row.iter_mut().for_each(|p| *p /= s);
-        }
+        self.table.perturb(rng, scale);
         Ok(())
     }
 }

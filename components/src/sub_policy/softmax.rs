@@ -15,21 +15,16 @@
 //! "tolerance": 1e-12, "weights": [[...], ...]}` (`weights`: m − 1 rows of d, as saved).
 
 use nalgebra::{DMatrix, DVector};
-use optinf_framework::component::{
-    ComponentContext, FitReport, Parametric, SampleWeights, SubPolicy,
-};
+use optinf_framework::component::{ComponentContext, FitReport, SampleWeights, SubPolicy};
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::policy::sample_index;
 use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
 use rand::Rng;
-use serde::Deserialize;
-use serde_json::{Value, json};
 
-use crate::glm::{
-    Multinomial, SolverSettings, default_l2, default_max_iterations, default_tolerance,
-};
+use crate::glm::{Multinomial, SolverSettings};
+use crate::logit::{ClassNames, Logit, LogitSettings};
 use crate::util::{check_input, check_row};
 
 const PLACE: &str = "softmax sub-policy";
@@ -37,40 +32,25 @@ const PLACE: &str = "softmax sub-policy";
 /// A multinomial-logit sub-policy over discrete actions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SoftmaxSubPolicy {
-    model: Multinomial,
-    solver: SolverSettings,
-}
-
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Settings {
-    #[serde(default = "default_l2")]
-    l2: f64,
-    #[serde(default = "default_max_iterations")]
-    max_iterations: usize,
-    #[serde(default = "default_tolerance")]
-    tolerance: f64,
-    #[serde(default)]
-    weights: Option<Vec<Vec<f64>>>,
+    logit: Logit,
 }
 
 impl SoftmaxSubPolicy {
     /// Uniform over `actions` actions on features of width `dim`.
     pub fn uniform(actions: usize, dim: usize, solver: SolverSettings) -> Self {
         SoftmaxSubPolicy {
-            model: Multinomial::zeros(actions, dim),
-            solver,
+            logit: Logit::uniform(actions, dim, solver),
         }
     }
 
     /// The underlying multinomial logit.
     pub fn model(&self) -> &Multinomial {
-        &self.model
+        &self.logit.model
     }
 
     /// The registry factory.
     pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn SubPolicy>> {
-        let s: Settings = params.parse()?;
+        let s: LogitSettings = params.parse()?;
         let m = match ctx.action_space {
             Space::Discrete { n } => n,
             ref other => {
@@ -84,35 +64,18 @@ impl SoftmaxSubPolicy {
                 .into());
             }
         };
-        let solver = SolverSettings {
-            l2: s.l2,
-            max_iterations: s.max_iterations,
-            tolerance: s.tolerance,
+        let names = ClassNames {
+            singular: "action",
+            count: "m",
         };
-        solver.validate(&ctx.place, params.kind())?;
-        let d = ctx.input_space.dim();
-        crate::util::check_size(&ctx.place, params.kind(), "actions × features", m, d)?;
-        let mut p = SoftmaxSubPolicy::uniform(m, d, solver);
-        if let Some(rows) = s.weights {
-            p.model = Multinomial::from_rows(m, d, &rows)
-                .filter(|x| x.weights().iter().all(|v| v.is_finite()))
-                .ok_or_else(|| SpecError::InvalidParams {
-                    place: ctx.place.clone(),
-                    kind: params.kind().to_string(),
-                    message: format!(
-                        "`weights` must be {} rows (actions 0..m−1; the last action is the reference) of {d} finite numbers (the width of node `{}`)",
-                        m.saturating_sub(1),
-                        ctx.input_node
-                    ),
-                })?;
-        }
-        Ok(Box::new(p))
+        let logit = Logit::from_settings(s, ctx, params.kind(), m, names)?;
+        Ok(Box::new(SoftmaxSubPolicy { logit }))
     }
 
     fn discrete<'a>(&self, actions: &'a Actions, rows: usize) -> Result<&'a [usize]> {
         match actions {
             Actions::Discrete(v) => {
-                let m = self.model.classes();
+                let m = self.model().classes();
                 if v.len() != rows {
                     return Err(Error::input(
                         PLACE,
@@ -135,44 +98,23 @@ impl SoftmaxSubPolicy {
     }
 
     fn row_probs(&self, phi_row: &[f64]) -> Result<Vec<f64>> {
-        check_row(PLACE, phi_row, self.model.dim())?;
+        check_row(PLACE, phi_row, self.model().dim())?;
         let x = DMatrix::from_row_slice(1, phi_row.len(), phi_row);
-        Ok(self.model.log_probs(&x).iter().map(|v| v.exp()).collect())
+        Ok(self.model().log_probs(&x).iter().map(|v| v.exp()).collect())
     }
 }
 
-impl Parametric for SoftmaxSubPolicy {
-    fn kind(&self) -> &str {
-        "softmax"
-    }
-
-    fn to_spec(&self) -> Value {
-        json!({
-            "l2": self.solver.l2,
-            "max_iterations": self.solver.max_iterations,
-            "tolerance": self.solver.tolerance,
-            "weights": self.model.rows(),
-        })
-    }
-
-    fn parameters(&self) -> Vec<f64> {
-        self.model.flat()
-    }
-
-    fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
-        self.model.set_flat(PLACE, parameters)
-    }
-}
+parametric_from_field!(SoftmaxSubPolicy, "softmax", logit, PLACE);
 
 impl SubPolicy for SoftmaxSubPolicy {
     fn input_dim(&self) -> usize {
-        self.model.dim()
+        self.model().dim()
     }
 
     fn log_prob(&self, phi: &DMatrix<f64>, actions: &Actions) -> Result<DVector<f64>> {
-        check_input(PLACE, phi, self.model.dim())?;
+        check_input(PLACE, phi, self.model().dim())?;
         let a = self.discrete(actions, phi.nrows())?;
-        let lp = self.model.log_probs(phi);
+        let lp = self.model().log_probs(phi);
         Ok(DVector::from_iterator(
             a.len(),
             a.iter().enumerate().map(|(t, a)| lp[(t, *a)]),
@@ -196,20 +138,20 @@ impl SubPolicy for SoftmaxSubPolicy {
         actions: &Actions,
         weights: SampleWeights<'_>,
     ) -> Result<FitReport> {
-        check_input(PLACE, phi, self.model.dim())?;
+        check_input(PLACE, phi, self.model().dim())?;
         let a = self.discrete(actions, phi.nrows())?;
         weights.check(PLACE, phi.nrows())?;
-        let m = self.model.classes();
+        let m = self.model().classes();
         let mut y = DMatrix::zeros(a.len(), m);
         for (t, act) in a.iter().enumerate() {
             y[(t, *act)] = 1.0;
         }
         let w = weights.normalized();
-        Ok(self.model.fit(phi, &y, &w, &self.solver))
+        Ok(self.logit.fit(phi, &y, &w))
     }
 
     fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
-        self.model.perturb(rng, scale);
+        self.logit.perturb(rng, scale);
         Ok(())
     }
 }
