@@ -6,8 +6,11 @@
 #![allow(clippy::unwrap_used, missing_docs)]
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use optinf::bench::random_tables;
 use optinf_framework::em::forward_backward;
+
+#[path = "../cli/src/bench/tables.rs"]
+mod tables;
+use tables::random_tables;
 
 /// The E-step alone, from given component tables (issue 8: K ∈ {2, 8, 20, 50}; T = 10^3, 10^5 —
 /// T = 10^6 is in `optinf bench`, too slow for criterion's repetitions).

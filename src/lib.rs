@@ -50,9 +50,6 @@ pub fn resolve_plugins(
         .collect()
 }
 
-// Moves into the program's crate (`cli/`) with the split of the suite into figure families.
-#[doc(hidden)]
-pub mod bench;
 pub mod experiment;
 #[cfg(feature = "plots")]
 pub mod plots;

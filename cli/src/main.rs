@@ -1,5 +1,6 @@
 //! `optinf`: the command-line program. See `optinf --help` and the README.
 
+mod bench;
 mod cli;
 
 use std::process::ExitCode;

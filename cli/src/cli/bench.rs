@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use optinf::bench::{BenchOptions, Figure, derived, run as run_suite};
+use crate::bench::{BenchOptions, Figure, derived, run as run_suite};
 use optinf_framework::Error;
 
 pub fn run(

@@ -171,7 +171,7 @@ pub fn run(cli: Cli) -> Result<(), Error> {
             plugin_lib,
         } => bench::run(json, quick, only, plugin_lib),
         Command::BenchMemoryProbe => {
-            println!("{}", optinf::bench::memory_probe()?);
+            println!("{}", crate::bench::memory_probe()?);
             Ok(())
         }
         Command::Run {

@@ -13,6 +13,7 @@ mod grid;
 mod memory;
 mod pendulum;
 mod plugin;
+mod tables;
 mod threads;
 mod updates;
 
@@ -22,8 +23,8 @@ use std::time::Instant;
 use optinf_framework::error::Result;
 use serde_json::{Map, Value, json};
 
-pub use estep::{ESTEP_BYTES_PER_CELL, random_tables};
 pub use memory::memory_probe;
+pub use tables::random_tables;
 
 /// One measured figure.
 #[derive(Debug, Clone)]
@@ -62,7 +63,7 @@ impl Figure {
         if let Some((w, unit)) = self.work {
             v["work"] = json!(w);
             v["unit"] = json!(unit);
-            v["per_s_median"] = json!(w / self.median_s);
+            v["per_s_median"] = json!(self.per_s());
         }
         for (k, x) in &self.extra {
             v[k] = x.clone();
@@ -143,7 +144,7 @@ fn measure<T>(name: &str, reps: usize, mut f: impl FnMut() -> Result<T>) -> Resu
 
 /// Runs the suite; `out` hears every figure as it is measured.
 pub fn run(opts: &BenchOptions, out: &mut dyn FnMut(&Figure)) -> Result<Vec<Figure>> {
-    let registry = crate::registry()?;
+    let registry = optinf::registry()?;
     let mut sink = Sink {
         out,
         figures: Vec::new(),

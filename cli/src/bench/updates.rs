@@ -7,13 +7,13 @@ use optinf_framework::SubPolicy;
 use optinf_framework::component::SampleWeights;
 use optinf_framework::data::{Action, Actions, Dataset, Trajectory};
 use optinf_framework::error::{Error, Result};
+use optinf_framework::rand_distr::{Distribution, StandardNormal};
 use optinf_framework::registry::Registry;
 use optinf_framework::rng::seeded;
 use optinf_rl::dual::{DualOptions, HiRepsProblem, RepsProblem};
 use optinf_rl::lspi::{LspiSettings, lspi_tabular};
 use optinf_rl::transitions::Transitions;
 use rand::{Rng, RngExt};
-use rand_distr::{Distribution, StandardNormal};
 use serde_json::json;
 
 use super::grid::grid10;

@@ -39,7 +39,7 @@ pub(super) fn figures(opts: &BenchOptions, sink: &mut Sink<'_>) -> Result<()> {
         );
         return Ok(());
     };
-    let registry = crate::registry_with_plugins(&[lib])?;
+    let registry = optinf::registry_with_plugins(&[lib])?;
     for episodes in [5usize, 50] {
         let reps = if opts.quick { 5 } else { 31 };
         // Interleave the two so that machine noise hits both alike.
