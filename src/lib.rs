@@ -1,14 +1,18 @@
 //! # optinf
 //!
-//! Option discovery for reinforcement learning by probabilistic inference: the facade over the
-//! workspace's crates and the `optinf` command-line program.
+//! Option discovery for reinforcement learning by probabilistic inference (Daniel, van Hoof,
+//! Peters, Neumann 2016): the library. It re-exports the workspace's crates, builds and fits
+//! models from typed specs with every built-in kind ([`build`], [`fit`]), and runs experiment
+//! specs into run folders ([`experiment`]). The `optinf` program is the crate `optinf-cli`.
 
 pub use optinf_components as components;
 pub use optinf_envs as envs;
 pub use optinf_framework as framework;
 pub use optinf_rl as rl;
 
+use optinf_framework::em::EmOutcome;
 use optinf_framework::registry::Registry;
+use optinf_framework::{Dataset, ModelSpec, OptionModel, Result};
 
 /// A registry holding every built-in kind: components, environments and weighters.
 pub fn registry() -> optinf_framework::Result<Registry> {
@@ -30,14 +34,48 @@ pub fn registry_with_plugins<P: AsRef<std::path::Path>>(
     Ok(registry)
 }
 
+/// Builds the model of `spec` over the spaces of `data` (unless the spec names its own), with
+/// every built-in kind and the spec's plugins (paths relative to the working folder).
+pub fn build(spec: &ModelSpec, data: &Dataset) -> Result<OptionModel> {
+    let registry = registry_with_plugins(&spec.plugins)?;
+    OptionModel::for_data(spec, &registry, data)
+}
+
+/// A model fitted by [`fit`], and how EM went.
+#[derive(Debug)]
+pub struct Fitted {
+    /// The model, holding the fitted parameters.
+    pub model: OptionModel,
+    /// The EM run whose parameters it holds.
+    pub outcome: EmOutcome,
+}
+
+/// Imitation learning in one call: [`build`], then [`OptionModel::fit`] with the spec's seed,
+/// initialisation and EM settings.
+pub fn fit(spec: &ModelSpec, data: &Dataset) -> Result<Fitted> {
+    let mut model = build(spec, data)?;
+    let outcome = model.fit(data)?;
+    Ok(Fitted { model, outcome })
+}
+
 /// Plugin paths of a spec file resolved against the spec's folder (absolute paths are kept).
 pub fn resolve_plugins(
     spec_file: &std::path::Path,
     plugins: &[std::path::PathBuf],
 ) -> Vec<std::path::PathBuf> {
-    let base = spec_file
-        .parent()
-        .unwrap_or_else(|| std::path::Path::new("."));
+    resolve_plugins_in(
+        spec_file
+            .parent()
+            .unwrap_or_else(|| std::path::Path::new(".")),
+        plugins,
+    )
+}
+
+/// Plugin paths resolved against the folder `base` (absolute paths are kept).
+pub fn resolve_plugins_in(
+    base: &std::path::Path,
+    plugins: &[std::path::PathBuf],
+) -> Vec<std::path::PathBuf> {
     plugins
         .iter()
         .map(|p| {
@@ -54,3 +92,4 @@ pub mod experiment;
 #[cfg(feature = "plots")]
 pub mod plots;
 pub mod plugin_check;
+pub mod schema;

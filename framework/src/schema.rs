@@ -12,9 +12,11 @@ use crate::registry::{Family, Registry};
 use crate::settings::{link_schema, schema_generator, with_type_and_link};
 use crate::spec::ModelSpec;
 
-/// The schema of one object of a family: exactly one of its kinds.
+/// The schema of one object of a family: exactly one of its kinds, or a kind of a plugin that
+/// the registry has not loaded (a namespaced name `plugin/kind`, whose fields are free: give
+/// the plugin to `optinf schema --plugin` for its own schema).
 pub fn family_schema<F: Clone>(family: &Family<F>, link: Option<&str>) -> Value {
-    let kinds: Vec<Value> = family
+    let mut kinds: Vec<Value> = family
         .entries()
         .map(|(kind, entry)| match &entry.schema {
             Some(s) => s.clone(),
@@ -30,6 +32,20 @@ pub fn family_schema<F: Clone>(family: &Family<F>, link: Option<&str>) -> Value 
             }
         })
         .collect();
+    let mut unloaded = json!({
+        "description": "a kind of a plugin not loaded here",
+        "type": "object",
+        "properties": {"type": {
+            "type": "string",
+            "pattern": "^[a-z0-9_-]+/[a-z0-9_/-]+$",
+            "not": {"enum": family.known()}
+        }},
+        "required": ["type"],
+    });
+    if let (Some(link), Some(props)) = (link, unloaded["properties"].as_object_mut()) {
+        props.insert(link.into(), link_schema(link));
+    }
+    kinds.push(unloaded);
     json!({
         "description": format!("A {} object: {{\"type\": kind, ...}} with kind one of {}", family.name(), family.known().join(", ")),
         "oneOf": kinds,

@@ -27,7 +27,10 @@ use serde::{Deserialize, Serialize};
 pub type EnvFactory<'a> = dyn Fn() -> Result<Box<dyn Environment>> + Sync + 'a;
 
 /// Settings of the RL loop.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, PartialEq, Serialize, Deserialize, optinf_framework::schemars::JsonSchema,
+)]
+#[schemars(crate = "optinf_framework::schemars")]
 #[serde(deny_unknown_fields)]
 pub struct RlSettings {
     /// L: policy updates.

@@ -230,13 +230,7 @@ impl Experiment {
         // Plugins: the caller's, then the spec's (relative to the spec's folder), recorded as
         // absolute paths in the run folder's spec so that `optinf plot` finds them again.
         let mut all: Vec<PathBuf> = plugins.to_vec();
-        all.extend(spec.plugins.iter().map(|p| {
-            if p.is_absolute() {
-                p.clone()
-            } else {
-                self.base.join(p)
-            }
-        }));
+        all.extend(crate::resolve_plugins_in(&self.base, &spec.plugins));
         let all: Vec<PathBuf> = all
             .iter()
             .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))

@@ -20,11 +20,12 @@
 use std::path::PathBuf;
 
 use optinf_framework::error::{Error, Result, SpecError};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 /// What an experiment does.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ExperimentKind {
     /// Fit demonstrations by EM (Sect. 2, 5.1).
@@ -38,7 +39,7 @@ pub enum ExperimentKind {
 }
 
 /// An experiment.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ExperimentSpec {
     /// Name (the run folder is named after it).
@@ -94,7 +95,7 @@ fn default_seeds() -> Seeds {
 }
 
 /// The seeds of an experiment.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum Seeds {
     /// Seeds `0..n`.
@@ -152,7 +153,7 @@ impl Seeds {
 }
 
 /// Where demonstrations come from.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum DataSource {
     /// The environment's demonstration policy, `episodes` episodes per seed.
@@ -171,7 +172,7 @@ pub enum DataSource {
 }
 
 /// A sweep over one setting of the experiment spec, or over whole patches of it.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Sweep {
     /// The setting's short name, used in variant names (`options-3`).
@@ -209,7 +210,7 @@ impl Sweep {
 }
 
 /// One sweep, or several whose variants are all combinations.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 #[serde(untagged)]
 pub enum Sweeps {
     /// One sweep.
@@ -243,7 +244,7 @@ impl Sweeps {
 }
 
 /// One method of a comparison.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Method {
     /// The proposed method: the RL loop of Table 1 with an option model and a weighter.
@@ -276,7 +277,7 @@ impl Method {
 }
 
 /// How fitted models are evaluated.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Evaluation {
     /// Rollouts of the stochastic hierarchical policy per seed (and as many with mean actions).
@@ -301,7 +302,7 @@ impl Default for Evaluation {
 }
 
 /// The success criterion of one episode.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Success {
     /// The pendulum swings up and holds: |wrap(θ)| < `threshold` at each of the last `last_steps`

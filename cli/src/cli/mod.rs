@@ -117,6 +117,13 @@ enum Command {
     },
     /// Record demonstrations of an environment's demonstration policy.
     Demos(demos::DemosArgs),
+    /// Print the JSON Schema of spec files (model specs, saved models and experiment specs),
+    /// with the kinds of any --plugin; point an editor at it to check and complete specs.
+    Schema {
+        /// Only the schema of model specs and saved models.
+        #[arg(long)]
+        model: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -183,6 +190,19 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         } => run::run(&spec, quick, out, force, resume, &cli.plugins),
         Command::Plot { run } => run::redraw(&run),
         Command::Demos(args) => demos::run(&args, &cli.plugins),
+        Command::Schema { model } => {
+            let registry = optinf::registry_with_plugins(&cli.plugins)?;
+            let schema = if model {
+                optinf::schema::model_document(&registry)
+            } else {
+                optinf::schema::document(&registry)
+            };
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&schema).unwrap_or_default()
+            );
+            Ok(())
+        }
     }
 }
 
