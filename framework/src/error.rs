@@ -6,6 +6,10 @@
 
 use std::path::PathBuf;
 
+mod plugin;
+
+pub use plugin::PluginError;
+
 /// Result with the framework's [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
@@ -68,7 +72,7 @@ pub enum Error {
     },
     /// A plugin could not be loaded, or a call into it failed.
     #[error(transparent)]
-    Plugin(Box<crate::plugin::PluginError>),
+    Plugin(Box<PluginError>),
     /// A component could not complete a computation (a singular system, a failed line search, ...).
     #[error("{place}: {message}")]
     Numerical {
