@@ -84,6 +84,42 @@ pub unsafe fn read_text(out: &Output) -> String {
     String::from_utf8_lossy(bytes).into_owned()
 }
 
+/// The outputs of one call, copied out of the [`Output`] the other side filled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reply {
+    /// The numbers (`rows × cols`, column-major, or a vector).
+    pub floats: Vec<f64>,
+    /// Rows of `floats`.
+    pub rows: usize,
+    /// Columns of `floats`.
+    pub cols: usize,
+    /// The text (a message or JSON).
+    pub text: String,
+    /// The scalar.
+    pub scalar: f64,
+    /// The flag.
+    pub flag: u32,
+}
+
+/// Copies an `Output` filled by the other side, then hands it back to that side's `free`.
+///
+/// # Safety
+/// `out` must have been filled, per the ABI, by the side whose `free` this is.
+pub unsafe fn take(out: &mut Output, free: unsafe extern "C" fn(*mut Output)) -> Reply {
+    let reply = Reply {
+        // SAFETY: guaranteed by the caller: the buffers are valid for their lengths.
+        floats: unsafe { read_floats(out) },
+        rows: out.rows,
+        cols: out.cols,
+        text: unsafe { read_text(out) },
+        scalar: out.scalar,
+        flag: out.flag,
+    };
+    // SAFETY: the side that filled `out` frees it.
+    unsafe { free(out) };
+    reply
+}
+
 /// The string of a borrowed argument.
 ///
 /// # Safety

@@ -95,6 +95,18 @@ pub struct PluginDeclaration {
     kinds: Vec<DeclaredKind>,
 }
 
+/// A factory of the registry's kind: what every variant of [`Factory`] holds.
+type SharedFactory<C, O> = Arc<dyn Fn(&Params<'_>, &C) -> Result<O> + Send + Sync>;
+
+/// A factory that calls the shared factory `f` (what a [`Registrar`](crate::registry::Registrar)
+/// takes).
+fn forward<C: 'static, O: 'static>(
+    f: &SharedFactory<C, O>,
+) -> impl Fn(&Params<'_>, &C) -> Result<O> + Send + Sync + 'static {
+    let f = f.clone();
+    move |p, c| f(p, c)
+}
+
 fn ctx_json<T: Serialize>(ctx: &T) -> Value {
     serde_json::to_value(ctx).unwrap_or(Value::Null)
 }
@@ -307,30 +319,12 @@ impl PluginDeclaration {
         });
         for k in &self.kinds {
             match &k.factory {
-                Factory::FeatureMap(f) => {
-                    let f = f.clone();
-                    r.feature_map(&k.kind, &k.summary, move |p, c| f(p, c))?
-                }
-                Factory::Activation(f) => {
-                    let f = f.clone();
-                    r.activation(&k.kind, &k.summary, move |p, c| f(p, c))?
-                }
-                Factory::Termination(f) => {
-                    let f = f.clone();
-                    r.termination(&k.kind, &k.summary, move |p, c| f(p, c))?
-                }
-                Factory::SubPolicy(f) => {
-                    let f = f.clone();
-                    r.sub_policy(&k.kind, &k.summary, move |p, c| f(p, c))?
-                }
-                Factory::Environment(f) => {
-                    let f = f.clone();
-                    r.environment(&k.kind, &k.summary, move |p, c| f(p, c))?
-                }
-                Factory::Weighter(f) => {
-                    let f = f.clone();
-                    r.weighter(&k.kind, &k.summary, move |p, c| f(p, c))?
-                }
+                Factory::FeatureMap(f) => r.feature_map(&k.kind, &k.summary, forward(f))?,
+                Factory::Activation(f) => r.activation(&k.kind, &k.summary, forward(f))?,
+                Factory::Termination(f) => r.termination(&k.kind, &k.summary, forward(f))?,
+                Factory::SubPolicy(f) => r.sub_policy(&k.kind, &k.summary, forward(f))?,
+                Factory::Environment(f) => r.environment(&k.kind, &k.summary, forward(f))?,
+                Factory::Weighter(f) => r.weighter(&k.kind, &k.summary, forward(f))?,
             }
         }
         Ok(())

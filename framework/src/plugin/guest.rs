@@ -12,13 +12,13 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::{Once, OnceLock};
 
 use nalgebra::DMatrix;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::component::{
     Activation, ComponentContext, FeatureContext, FeatureMap, Parametric, SampleWeights, SubPolicy,
     Termination,
 };
-use crate::data::{Action, Actions, Dataset};
+use crate::data::{Action, Dataset};
 use crate::env::Environment;
 use crate::error::{Error, Result};
 use crate::registry::{EnvironmentContext, Params, WeighterContext};
@@ -27,10 +27,11 @@ use crate::space::Space;
 use crate::weighter::{ModelView, Weighter};
 
 use super::abi::{self, Args, HostModel, Mat, Output, PluginApi, Str, method};
-use super::buffers::{
-    floats_arg, mat_arg, put_floats, put_text, read_floats, read_text, release, str_arg,
-};
+use super::buffers::{Reply, floats_arg, mat_arg, put_floats, put_text, release, str_arg, take};
 use super::declare::{Factory, PluginDeclaration};
+use super::wire::{
+    action_from_wire, action_to_wire, actions_from_wire, report_to_json, weights_to_json,
+};
 
 /// The plugin's state behind its entry table.
 struct GuestCtx {
@@ -139,48 +140,10 @@ fn err(e: Error) -> String {
     e.to_string()
 }
 
-/// Actions from an argument matrix: discrete (`flag` 0, one column of indices) or continuous.
-fn actions_arg(m: DMatrix<f64>, flag: u32) -> std::result::Result<Actions, String> {
-    if flag == 0 {
-        m.iter()
-            .map(|v| {
-                if *v >= 0.0 && v.fract() == 0.0 && v.is_finite() {
-                    Ok(*v as usize)
-                } else {
-                    Err(format!("discrete action {v} is not a whole number ≥ 0"))
-                }
-            })
-            .collect::<std::result::Result<Vec<_>, _>>()
-            .map(Actions::Discrete)
-    } else {
-        Ok(Actions::Continuous(m))
-    }
-}
-
 fn put_action(out: &mut Output, a: Action) {
-    match a {
-        Action::Discrete(i) => {
-            vector(out, vec![i as f64]);
-            out.flag = 0;
-        }
-        Action::Continuous(v) => {
-            vector(out, v);
-            out.flag = 1;
-        }
-    }
-}
-
-fn action_arg(values: &[f64], flag: u32) -> std::result::Result<Action, String> {
-    if flag == 0 {
-        match values {
-            [v] if *v >= 0.0 && v.fract() == 0.0 => Ok(Action::Discrete(*v as usize)),
-            _ => Err(format!(
-                "a discrete action must be one whole number ≥ 0, got {values:?}"
-            )),
-        }
-    } else {
-        Ok(Action::Continuous(values.to_vec()))
-    }
+    let (values, flag) = action_to_wire(&a);
+    vector(out, values);
+    out.flag = flag;
 }
 
 fn parametric(obj: &Object) -> Option<&dyn Parametric> {
@@ -257,7 +220,7 @@ unsafe fn dispatch_ref(
         ),
         (Object::SubPolicy(s), method::LOG_PROB) => {
             // SAFETY: as above.
-            let actions = actions_arg(unsafe { mat_arg(args.mat2) }, args.flag)?;
+            let actions = actions_from_wire(unsafe { mat_arg(args.mat2) }, args.flag)?;
             vector(
                 out,
                 s.log_prob(&mat, &actions).map_err(err)?.as_slice().to_vec(),
@@ -320,17 +283,17 @@ unsafe fn dispatch_mut(
                     SampleWeights::with_mass(floats, args.scalar),
                 )
                 .map_err(err)?;
-            text(out, &report_json(&r))
+            text(out, &report_to_json(&r))
         }
         (Object::Termination(t), method::FIT_TERMINATION) => {
             let r = t
                 .fit(&mat, floats2, SampleWeights::with_mass(floats, args.scalar))
                 .map_err(err)?;
-            text(out, &report_json(&r))
+            text(out, &report_to_json(&r))
         }
         (Object::SubPolicy(s), method::FIT_SUB_POLICY) => {
             // SAFETY: as above.
-            let actions = actions_arg(unsafe { mat_arg(args.mat2) }, args.flag)?;
+            let actions = actions_from_wire(unsafe { mat_arg(args.mat2) }, args.flag)?;
             let r = s
                 .fit(
                     &mat,
@@ -338,11 +301,11 @@ unsafe fn dispatch_mut(
                     SampleWeights::with_mass(floats, args.scalar),
                 )
                 .map_err(err)?;
-            text(out, &report_json(&r))
+            text(out, &report_to_json(&r))
         }
         (Object::Environment(e), method::RESET) => vector(out, e.reset(&mut rng).map_err(err)?),
         (Object::Environment(e), method::STEP) => {
-            let a = action_arg(floats, args.flag)?;
+            let a = action_from_wire(floats, args.flag)?;
             let s = e.step(&a, &mut rng).map_err(err)?;
             out.scalar = s.reward;
             out.flag = u32::from(s.terminated) | (u32::from(s.truncated) << 1);
@@ -357,21 +320,11 @@ unsafe fn dispatch_mut(
                     .map_err(err)?;
             let proxy = ProxyModel::new(&request, args.host)?;
             let weights = w.weights(&batch, &proxy, &mut rng).map_err(err)?;
-            text(out, &super::host::weights_to_json(&weights))
+            text(out, &weights_to_json(&weights))
         }
         _ => return Err(unsupported(m)),
     }
     Ok(())
-}
-
-fn report_json(r: &crate::component::FitReport) -> Value {
-    json!({
-        "iterations": r.iterations,
-        "converged": r.converged,
-        "objective": r.objective,
-        "kept_parameters": r.kept_parameters,
-        "notes": r.notes.iter().map(super::host::note_to_json).collect::<Vec<_>>(),
-    })
 }
 
 /// The host's model as a weighter inside the plugin sees it.
@@ -408,11 +361,14 @@ impl ProxyModel {
         let host = unsafe { &*self.host };
         let mut out = Output::empty();
         let status = f(host, &mut out);
-        // SAFETY: the host filled `out`; we copy it, then let the host free it.
-        let (values, msg) = unsafe { (read_floats(&out), read_text(&out)) };
-        let (rows, cols) = (out.rows, out.cols);
-        // SAFETY: `out` was filled by the host, so the host's `free` releases it.
-        unsafe { (host.free)(&mut out) };
+        // SAFETY: the host filled `out`; we copy it, then the host's `free` releases it.
+        let Reply {
+            floats: values,
+            rows,
+            cols,
+            text: msg,
+            ..
+        } = unsafe { take(&mut out, host.free) };
         if status != abi::STATUS_OK {
             return Err(Error::input(format!("host model ({what})"), msg));
         }

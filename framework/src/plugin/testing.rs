@@ -143,6 +143,11 @@ pub fn random_batch(ctx: &WeighterContext, seed: u64) -> Result<Dataset> {
 /// The model a weighter is checked against.
 pub type ModelFor<'a> = dyn Fn(&WeighterContext) -> Result<Box<dyn ModelView>> + 'a;
 
+/// A check's outcome as [`ConformanceReport::record`] takes it.
+fn outcome(passed: bool, message: String) -> std::result::Result<String, String> {
+    if passed { Ok(message) } else { Err(message) }
+}
+
 /// Runs the kit on every kind, one report per kind. Environment and weighter reports are turned
 /// into [`ConformanceReport`]s; weighters are checked on [`random_batch`] against `model_for`.
 pub fn check_kinds(
@@ -191,14 +196,7 @@ pub fn check_kinds(
                                 })
                         };
                         for c in check_environment(&make, 3).checks {
-                            report.record(
-                                c.name,
-                                if c.passed {
-                                    Ok(c.message)
-                                } else {
-                                    Err(c.message)
-                                },
-                            );
+                            report.record(c.name, outcome(c.passed, c.message));
                         }
                     }
                 }
@@ -220,14 +218,7 @@ pub fn check_kinds(
                 )
                 .checks
                 {
-                    report.record(
-                        c.name,
-                        if c.passed {
-                            Ok(c.message)
-                        } else {
-                            Err(c.message)
-                        },
-                    );
+                    report.record(c.name, outcome(c.passed, c.message));
                 }
                 report
             }
