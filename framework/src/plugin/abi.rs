@@ -1,4 +1,5 @@
-//! The C-compatible boundary between a host and a plugin (DESIGN §6).
+//! The C-compatible boundary between a host and a plugin (`docs/plugins.md`, "What crosses the
+//! boundary").
 //!
 //! Only `#[repr(C)]` structs of pointers, lengths and scalars cross, carrying f64 buffers and
 //! UTF-8 JSON; no Rust type whose layout the language does not promise (no `Box<dyn Trait>`, no

@@ -1,5 +1,5 @@
-//! Plugins (DESIGN §6): components, environments and weighters loaded at run time from a cdylib
-//! that depends on `optinf-framework` alone.
+//! Plugins (`docs/plugins.md`): components, environments and weighters loaded at run time from
+//! a cdylib that depends on `optinf-framework` alone.
 //!
 //! A plugin author implements the ordinary traits in ordinary Rust, lists the kinds in a
 //! [`PluginDeclaration`], and exports it with [`export_plugin!`](crate::export_plugin), which
