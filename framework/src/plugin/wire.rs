@@ -3,7 +3,7 @@
 //! this module, so the two ends of each encoding stand side by side (what only the host reads is
 //! compiled with the `host` feature).
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DMatrix;
 use serde_json::{Value, json};
 
 use crate::component::{FitNote, FitReport};
@@ -82,7 +82,7 @@ pub(super) fn weights_from_json(v: &Value) -> Option<RlWeights> {
         .iter()
         .map(|t| {
             t.as_array().map(|xs| {
-                DVector::from_iterator(
+                nalgebra::DVector::from_iterator(
                     xs.len(),
                     xs.iter().map(|x| x.as_f64().unwrap_or(f64::NEG_INFINITY)),
                 )
