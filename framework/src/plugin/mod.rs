@@ -1,5 +1,5 @@
-//! Plugins (DESIGN §6): components, environments and weighters loaded at run time from a cdylib
-//! that depends on `optinf-framework` alone.
+//! Plugins (`docs/plugins.md`): components, environments and weighters loaded at run time from
+//! a cdylib that depends on `optinf-framework` alone.
 //!
 //! A plugin author implements the ordinary traits in ordinary Rust, lists the kinds in a
 //! [`PluginDeclaration`], and exports it with [`export_plugin!`](crate::export_plugin), which
@@ -27,11 +27,13 @@ pub mod guest;
 pub mod host;
 #[cfg(feature = "conformance")]
 pub mod testing;
+mod wire;
 
+pub use crate::error::PluginError;
 pub use abi::ABI_VERSION;
 pub use declare::{DeclaredKind, Factory, PluginDeclaration, Sample, family_name};
 #[cfg(feature = "host")]
-pub use host::{LoadedPlugin, PluginError, PluginKind, load_plugin, loaded_plugins};
+pub use host::{LoadedPlugin, PluginKind, load_plugin, loaded_plugins};
 
 /// Exports a plugin: generates the two entry points a host looks for, from a function
 /// `fn() -> PluginDeclaration`.
