@@ -11,6 +11,7 @@
 
 pub mod component;
 pub mod environment;
+pub(crate) mod guard;
 pub mod report;
 pub mod stats;
 pub mod weighter;
