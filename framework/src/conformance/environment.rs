@@ -25,8 +25,8 @@
 //!    the factory, driven with the same seeds and the same actions, give identical episodes
 //!    (bit for bit), and so does one instance used twice (nothing leaks between episodes).
 //!
-//! Each check runs under `catch_unwind`: a panic is reported as a failure of that check, with the
-//! panic's message. (The panic is still printed by the process's panic hook.)
+//! Each check runs under the kit's guard: a panic is reported as a failure of that check, with the
+//! panic's message and place, and its trace is not printed to stderr.
 //!
 //! ```
 //! use optinf_framework::conformance::environment::check_environment;
@@ -52,11 +52,11 @@
 //! ```
 
 use std::fmt;
-use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
 
+use super::guard::{catch_quietly, caught_message};
 use crate::data::Action;
 use crate::env::{Environment, Step};
 use crate::rng::{ChaCha8Rng, seeded, streams};
@@ -141,8 +141,8 @@ pub fn check_environment(
     env_factory: &dyn Fn() -> Box<dyn Environment>,
     seed: u64,
 ) -> EnvironmentReport {
-    let kind = catch_unwind(AssertUnwindSafe(|| env_factory().kind().to_string()))
-        .unwrap_or_else(|_| "?".to_string());
+    let kind =
+        catch_quietly(|| env_factory().kind().to_string()).unwrap_or_else(|_| "?".to_string());
     let checks: [(&'static str, CheckFn); 6] = [
         ("spaces", check_spaces),
         ("reset_step", check_reset_step),
@@ -154,8 +154,8 @@ pub fn check_environment(
     let checks = checks
         .into_iter()
         .map(|(name, check)| {
-            let outcome = catch_unwind(AssertUnwindSafe(|| check(env_factory, seed)))
-                .unwrap_or_else(|payload| Err(format!("panicked: {}", panic_message(&*payload))));
+            let outcome = catch_quietly(|| check(env_factory, seed))
+                .unwrap_or_else(|payload| Err(format!("panicked: {}", caught_message(payload))));
             match outcome {
                 Ok(message) => EnvironmentCheck {
                     name,
@@ -175,20 +175,10 @@ pub fn check_environment(
 
 type CheckFn = fn(Factory<'_>, u64) -> Result<String, String>;
 
-fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "(a non-string panic payload)".to_string()
-    }
-}
-
 /// Runs `f`, turning a panic into an error that names `what`.
 fn guarded<T>(what: &str, f: impl FnOnce() -> T) -> Result<T, String> {
-    catch_unwind(AssertUnwindSafe(f))
-        .map_err(|p| format!("{what} panicked: {}; expected no panic", panic_message(&*p)))
+    catch_quietly(f)
+        .map_err(|p| format!("{what} panicked: {}; expected no panic", caught_message(p)))
 }
 
 fn env_rng(seed: u64, episode: usize) -> ChaCha8Rng {

@@ -21,10 +21,10 @@
 //! ```
 
 use std::fmt;
-use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use serde_json::Value;
 
+use super::guard::{catch_quietly, caught_message};
 use crate::data::{Dataset, Trajectory};
 use crate::error::Result;
 use crate::registry::{Registry, WeighterContext};
@@ -97,16 +97,6 @@ impl fmt::Display for WeighterReport {
     }
 }
 
-fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = p.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = p.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "a panic".to_string()
-    }
-}
-
 /// Calls `weights` with the kit's seeded RNG, turning a panic into an `Err(String)`.
 fn call(
     w: &mut dyn Weighter,
@@ -115,8 +105,7 @@ fn call(
     seed: u64,
 ) -> std::result::Result<Result<RlWeights>, String> {
     let mut rng = seeded(seed, WEIGHTER_STREAM);
-    catch_unwind(AssertUnwindSafe(|| w.weights(batch, model, &mut rng)))
-        .map_err(|p| panic_message(p.as_ref()))
+    catch_quietly(|| w.weights(batch, model, &mut rng)).map_err(caught_message)
 }
 
 /// Lengths check: one vector per trajectory, one entry per step.
@@ -203,13 +192,10 @@ pub fn check_weighter(
         checks: Vec::new(),
     };
     let build = || -> std::result::Result<Box<dyn Weighter>, String> {
-        match catch_unwind(AssertUnwindSafe(make)) {
+        match catch_quietly(make) {
             Ok(Ok(w)) => Ok(w),
             Ok(Err(e)) => Err(format!("the factory failed: {e}")),
-            Err(p) => Err(format!(
-                "the factory panicked: {}",
-                panic_message(p.as_ref())
-            )),
+            Err(p) => Err(format!("the factory panicked: {}", caught_message(p))),
         }
     };
     let mut first = match build() {

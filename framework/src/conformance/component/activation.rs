@@ -24,6 +24,10 @@ impl FamilyKit for ActivationFamily<'_> {
     type Data = DMatrix<f64>;
     const FAMILY: &'static str = "activation";
     const OUTPUT: &'static str = "log_probs";
+    const NORMALISATION: (&'static str, &'static str) = (
+        "rows_sum_to_one",
+        "the divergence is computed from the component's own log_probs, so rows that do not sum to one bias it",
+    );
 
     family_basics!(Activation, build_activation);
 
@@ -69,6 +73,21 @@ impl FamilyKit for ActivationFamily<'_> {
         let a = call("log_probs", || r.log_probs(x))?;
         let b = call("log_probs", || f.log_probs(x))?;
         Ok((discrete_kl(&a, &b), 0.0))
+    }
+    fn log_likelihood(
+        c: &dyn Activation,
+        x: &DMatrix<f64>,
+        y: &DMatrix<f64>,
+    ) -> Result<Vec<f64>, String> {
+        let lp = call("log_probs", || c.log_probs(x))?;
+        Ok((0..x.nrows())
+            .map(|t| {
+                (0..lp.ncols())
+                    .filter(|&o| y[(t, o)] > 0.0)
+                    .map(|o| y[(t, o)] * lp[(t, o)])
+                    .sum()
+            })
+            .collect())
     }
     fn valid(
         &self,

@@ -8,7 +8,7 @@ use super::bad_input::{Args, ProbeEnv, Reads, bad_input, feature_probes};
 use super::compare::{bits_equal, close, reloaded_spec, row_of, rows_vec};
 use super::kit::{built, kind_and_dims, stream};
 use crate::component::{FeatureContext, FeatureMap};
-use crate::conformance::guard::{call, panic_message, run};
+use crate::conformance::guard::{call, on_another_thread, run};
 use crate::conformance::report::ConformanceReport;
 use crate::registry::Registry;
 use crate::rng::seeded;
@@ -183,11 +183,7 @@ pub fn check_feature_map_with(
     });
     run(&mut report, "send_sync", || {
         let here = transform(base.as_ref(), &x)?;
-        let there = std::thread::scope(|s| {
-            s.spawn(|| transform(base.as_ref(), &x))
-                .join()
-                .map_err(|p| format!("the other thread panicked: {}", panic_message(p)))
-        })??;
+        let there = on_another_thread("the other thread", || transform(base.as_ref(), &x))??;
         bits_equal("outputs computed on another thread", &here, &there)?;
         Ok(
             "Send + Sync by the trait bounds; the map gives the same outputs from another thread"

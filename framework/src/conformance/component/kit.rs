@@ -29,6 +29,9 @@ pub(super) trait FamilyKit {
     const FAMILY: &'static str;
     /// The method whose outputs `shape_and_finite` checks, e.g. `log_probs`.
     const OUTPUT: &'static str;
+    /// The family's normalisation check, and why its failure biases `recovery` (whose
+    /// divergence is computed from the component's own outputs).
+    const NORMALISATION: (&'static str, &'static str);
 
     /// The kit this family runs in.
     fn kit(&self) -> &Kit<'_>;
@@ -69,6 +72,10 @@ pub(super) trait FamilyKit {
         x: &DMatrix<f64>,
         rng: &mut dyn Rng,
     ) -> Result<(f64, f64), String>;
+    /// The log-likelihood ℓ_t of each row's data (the term the fit's weighted objective sums:
+    /// Σ_o y_t(o) log π(o|s_t), y_t log β(s_t) + (1 − y_t) log(1 − β(s_t)), log π(a_t|s_t)).
+    fn log_likelihood(c: &Self::C, x: &DMatrix<f64>, data: &Self::Data)
+    -> Result<Vec<f64>, String>;
     /// The family's validity check of outputs (rows sum to one, probabilities in [0, 1], ...).
     fn valid(&self, c: &Self::C, x: &DMatrix<f64>, data: &Self::Data) -> Result<String, String>;
     /// The family's bad-input table: every probe's call must return `Err`.
@@ -174,6 +181,8 @@ pub(super) mod stream {
     pub const EVAL: u64 = 7;
     pub const SAMPLING: u64 = 8;
     pub const DIVERGENCE: u64 = 9;
+    /// The first of the streams of `generalised_em` (16 per data set).
+    pub const GENERALISED_EM: u64 = 100;
 }
 
 /// The sample spec built and perturbed with the stream `stream`.
@@ -211,6 +220,13 @@ pub(super) fn training<F: FamilyKit>(f: &F) -> Result<Training<F::Data>, String>
     let data = f.generate(&reference, &x, &mut kit.rng(stream::DATA))?;
     let weights = unit_weights(x.nrows(), &mut kit.rng(stream::WEIGHTS));
     Ok(Training { x, data, weights })
+}
+
+/// The training data, or why there are none.
+pub(super) fn need<D>(train: &Result<Training<D>, String>) -> Result<&Training<D>, String> {
+    train
+        .as_ref()
+        .map_err(|e| format!("could not draw training data from the component: {e}"))
 }
 
 /// A copy perturbed with [`stream::PERTURB_OTHER`], fitted to the training data.

@@ -6,9 +6,10 @@ use nalgebra::DMatrix;
 
 use super::bad_input::Rows;
 use super::compare::{bits_equal, close, reloaded_spec, row_of};
-use super::kit::{FamilyKit, Training, fitted, perturbed, stream};
+use super::em_inputs::em_input_checks;
+use super::kit::{FamilyKit, Training, fitted, need, perturbed, stream};
 use crate::component::SampleWeights;
-use crate::conformance::guard::{call, guard, panic_message, run};
+use crate::conformance::guard::{call, guard, on_another_thread, run};
 use crate::conformance::report::ConformanceReport;
 use crate::conformance::stats::{Z, kl_bound};
 
@@ -22,11 +23,7 @@ pub(super) fn learned_checks<F: FamilyKit>(
     train: &Result<Training<F::Data>, String>,
 ) {
     let kit = f.kit();
-    let need = || -> Result<&Training<F::Data>, String> {
-        train
-            .as_ref()
-            .map_err(|e| format!("could not draw training data from the component: {e}"))
-    };
+    let need = || need(train);
 
     run(report, "batch_consistency", || {
         let c = perturbed(f, stream::PERTURB)?;
@@ -188,6 +185,11 @@ pub(super) fn learned_checks<F: FamilyKit>(
         ))
     });
 
+    em_input_checks(f, report, x, data, train);
+
+    // A failed normalisation check (it ran before) is the likelier cause of a recovery failure.
+    let (normalisation, why) = F::NORMALISATION;
+    let unnormalised = report.get(normalisation).is_some_and(|c| !c.passed);
     run(report, "recovery", || {
         let train = need()?;
         let reference = perturbed(f, stream::PERTURB)?;
@@ -210,8 +212,15 @@ pub(super) fn learned_checks<F: FamilyKit>(
                 "fitted to N = {n} samples drawn from a perturbed reference, E_x KL(ref ‖ fit) = {kl:.3e} ≤ {bound:.3e} = (p + 5√(2p))/(2N) + 5·SE with p = {p}, SE = {se:.1e}"
             ))
         } else {
+            let cause = if unnormalised {
+                format!(
+                    " — but `{normalisation}` failed too and is the likelier cause: {why}; fix `{normalisation}` first"
+                )
+            } else {
+                String::new()
+            };
             Err(format!(
-                "fitted to N = {n} samples drawn from a perturbed reference, E_x KL(ref ‖ fit) = {kl:.3e}; expected at most {bound:.3e} = (p + 5√(2p))/(2N) + 5·SE (p = {p}, SE = {se:.1e}): the fit does not recover the parameters that generated the data"
+                "fitted to N = {n} samples drawn from a perturbed reference, E_x KL(ref ‖ fit) = {kl:.3e}; expected at most {bound:.3e} = (p + 5√(2p))/(2N) + 5·SE (p = {p}, SE = {se:.1e}): the fit does not recover the parameters that generated the data{cause}"
             ))
         }
     });
@@ -239,14 +248,9 @@ pub(super) fn learned_checks<F: FamilyKit>(
     run(report, "send_sync", || {
         let c = perturbed(f, stream::PERTURB)?;
         let here = F::outputs(&c, x, data)?;
-        let there = std::thread::scope(|s| {
-            s.spawn(|| F::outputs(&c, x, data))
-                .join()
-                .map_err(|p| format!("the other thread panicked: {}", panic_message(p)))
-        })??;
+        let there = on_another_thread("the other thread", || F::outputs(&c, x, data))??;
         bits_equal("outputs computed on another thread", &here, &there)?;
-        let moved = std::thread::scope(|s| s.spawn(move || c).join())
-            .map_err(|p| format!("moving the object panicked: {}", panic_message(p)))?;
+        let moved = on_another_thread("moving the object", move || c)?;
         bits_equal(
             "outputs after moving the object to another thread",
             &here,

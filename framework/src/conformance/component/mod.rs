@@ -36,7 +36,10 @@
 //! | `damping_mixture` | learned | the convex mixture ½ p_fresh + ½ p_fitted is accepted and gives valid outputs |
 //! | `zero_weights` | learned | a fit with every weight zero returns `Ok` and changes no parameter and no output bit |
 //! | `weight_scale` | learned | multiplying every relative weight by 10³ or 10⁻³ (same mass) changes no output by more than 1e-6 relative |
-//! | `recovery` | learned | fitting a fresh copy to N samples drawn from a perturbed reference gives E_x KL(ref ‖ fit) ≤ (p + 5√(2p)) / (2N) (p = `parameters().len()`; plus 5 standard errors when the KL is estimated by sampling) |
+//! | `one_row_fit` | learned | a fit on a batch of one row returns `Ok` with finite parameters and outputs (no NaN or +∞), or a typed `Err` — never a panic |
+//! | `zero_weights_on_some_rows` | learned | a fit with weight exactly 0 on the rows whose first input lies below its median (the hard assignment of a k-means initialisation) returns `Ok` with finite parameters and outputs: a zero weight counts as no row, never as 0/0 |
+//! | `generalised_em` | learned | on 10 seeded data sets of m = max(batch, N/10) rows, a fit started from the parameters of a fit to slightly different weights (±10 %, EM's next iteration) and one started from a fit to data of another component do not lower the weighted objective: the objective the fit reports in its `FitReport` (taken as Σ w log-likelihood minus a regulariser of the parameters alone), else Σ w log-likelihood from the component's own log-probabilities; weights of every fit sum to m; tolerance 2mε·Σ\|terms\| over the sums compared (their rounding bound) |
+//! | `recovery` | learned | fitting a fresh copy to N samples drawn from a perturbed reference gives E_x KL(ref ‖ fit) ≤ (p + 5√(2p)) / (2N) (p = `parameters().len()`; plus 5 standard errors when the KL is estimated by sampling); when the family's normalisation check (`rows_sum_to_one`, `probabilities_in_unit_interval`, `sampling_agrees_with_density`) failed too, the message names it as the likelier cause |
 //! | `deterministic` | all | two seeded runs (perturb, fit, sample) give bit-identical results |
 //! | `perturb_breaks_symmetry` | sub-policy | two copies perturbed with different seeds differ (unless there are no parameters) |
 //! | `bad_input` | all | each probe of the family's table — NaN features, one column too many or too few, an empty batch (and wrong targets, weights or actions) — gives `Err`, not a panic and not `Ok` |
@@ -50,7 +53,9 @@
 //! Every statistical check uses a fixed seed and a threshold derived from its sample size and a
 //! fixed significance (5 standard errors, or the χ² quantile at 1e-6; see [`crate::conformance::stats`]), so a
 //! correct component fails with probability of order 1e-6 and a given seed always gives the same
-//! verdict. The recovery bound is the asymptotic distribution of a maximum-likelihood fit:
+//! verdict. `generalised_em` is exact up to rounding: its tolerance is twice the worst-case
+//! rounding of an m-term sum (m ε Σ_t |term_t|, Higham 2002 §4.2) for each objective value it
+//! compares. The recovery bound is the asymptotic distribution of a maximum-likelihood fit:
 //! 2N · E_x KL(p_true ‖ p_fit) → χ²_p. Inputs are drawn from the context's input space:
 //! uniform in a bounded box, standard normal (shifted) on unbounded sides, uniform over a
 //! discrete space.
@@ -74,6 +79,7 @@ use crate::space::Space;
 mod activation;
 mod bad_input;
 mod compare;
+mod em_inputs;
 mod feature_map;
 mod kit;
 mod learned;

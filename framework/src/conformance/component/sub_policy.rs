@@ -98,6 +98,10 @@ impl FamilyKit for SubPolicyFamily<'_> {
     type Data = Actions;
     const FAMILY: &'static str = "sub_policy";
     const OUTPUT: &'static str = "log_prob";
+    const NORMALISATION: (&'static str, &'static str) = (
+        "sampling_agrees_with_density",
+        "the divergence is estimated from the component's own samples and log_prob, so a density that does not integrate to one (or a sampler that does not draw from it) biases it",
+    );
 
     family_basics!(SubPolicy, build_sub_policy);
 
@@ -151,6 +155,13 @@ impl FamilyKit for SubPolicyFamily<'_> {
                 Ok(mean_se(&ratios))
             }
         }
+    }
+    fn log_likelihood(
+        c: &dyn SubPolicy,
+        x: &DMatrix<f64>,
+        a: &Actions,
+    ) -> Result<Vec<f64>, String> {
+        log_prob(c, x, a)
     }
     fn valid(&self, c: &dyn SubPolicy, x: &DMatrix<f64>, a: &Actions) -> Result<String, String> {
         let lp = call("log_prob", || c.log_prob(x, a))?;

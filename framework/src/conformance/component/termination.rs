@@ -22,6 +22,10 @@ impl FamilyKit for TerminationFamily<'_> {
     type Data = Vec<f64>;
     const FAMILY: &'static str = "termination";
     const OUTPUT: &'static str = "prob_terminate";
+    const NORMALISATION: (&'static str, &'static str) = (
+        "probabilities_in_unit_interval",
+        "the divergence is computed from the component's own prob_terminate, so values outside [0, 1] bias it",
+    );
 
     family_basics!(Termination, build_termination);
 
@@ -65,6 +69,26 @@ impl FamilyKit for TerminationFamily<'_> {
             }
         }
         Ok((total / a.len().max(1) as f64, 0.0))
+    }
+    fn log_likelihood(
+        c: &dyn Termination,
+        x: &DMatrix<f64>,
+        y: &Vec<f64>,
+    ) -> Result<Vec<f64>, String> {
+        let p = call("prob_terminate", || c.prob_terminate(x))?;
+        Ok(p.iter()
+            .zip(y)
+            .map(|(p, y)| {
+                let mut l = 0.0;
+                if *y > 0.0 {
+                    l += y * p.ln();
+                }
+                if *y < 1.0 {
+                    l += (1.0 - y) * (1.0 - p).ln();
+                }
+                l
+            })
+            .collect())
     }
     fn valid(&self, c: &dyn Termination, x: &DMatrix<f64>, _: &Vec<f64>) -> Result<String, String> {
         let p = call("prob_terminate", || c.prob_terminate(x))?;

@@ -1,6 +1,8 @@
 //! The kit can fail: deliberately broken components, each a real kind with one contract broken,
 //! fail the check that guards that contract, with a message that says what was expected — and
-//! pass the checks they do not break.
+//! pass the checks they do not break. The components that break what EM really feeds a fit (one
+//! row, zero weights on some rows, the generalised-EM property) and the density behind a
+//! recovery failure are in `em_inputs.rs`.
 
 // Test helpers as well as tests may unwrap: a failed unwrap is a failed test (clippy.toml's
 // allow-unwrap-in-tests covers only #[test] functions).
@@ -42,6 +44,8 @@ macro_rules! parametric_via_inner {
         }
     };
 }
+
+mod em_inputs;
 
 // --- A softmax whose rows do not sum to one: it forgets part of the normaliser. -------------
 
@@ -343,6 +347,7 @@ fn registry() -> Registry {
         },
     )
     .unwrap();
+    em_inputs::register(&mut reg);
     r
 }
 
@@ -417,7 +422,9 @@ fn a_sub_policy_that_panics_on_nan_fails_bad_input() {
         &[(
             "bad_input",
             &[
-                "log_prob with a NaN feature panicked (NaN reached the dot product); it must return an error instead",
+                "log_prob with a NaN feature panicked (NaN reached the dot product, at ",
+                "broken_components/main.rs:",
+                "); it must return an error instead",
                 "fit with a NaN feature panicked",
             ],
         )],
@@ -520,4 +527,49 @@ fn a_discrete_sampler_that_disagrees_with_its_probabilities_fails_the_chi_square
     ] {
         assert!(check.message.contains(f), "lacks {f:?}: {}", check.message);
     }
+}
+
+/// Set in the child process of the test below.
+const QUIET_CHILD: &str = "OPTINF_KIT_QUIET_CHILD";
+
+#[test]
+fn the_kit_keeps_the_panics_it_catches_off_stderr() {
+    if std::env::var_os(QUIET_CHILD).is_some() {
+        // In the child: the kit catches and reports the component's panics...
+        let report = check_sub_policy(
+            &registry(),
+            "panics_on_nan",
+            &json!({}),
+            &ctx(3, 2, Space::unbounded(2)),
+        );
+        let bad = report.get("bad_input").unwrap();
+        assert!(
+            bad.message.contains("NaN reached the dot product"),
+            "{report}"
+        );
+        // ... and a panic outside the kit still reaches the hook installed before it.
+        let outside = std::panic::catch_unwind(|| panic!("a panic outside the kit"));
+        assert!(outside.is_err());
+        return;
+    }
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "the_kit_keeps_the_panics_it_catches_off_stderr",
+            "--exact",
+            "--nocapture",
+        ])
+        .env(QUIET_CHILD, "1")
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "the child failed:\n{stderr}");
+    assert!(
+        !stderr.contains("NaN reached the dot product"),
+        "a panic the kit caught was printed:\n{stderr}"
+    );
+    assert!(
+        stderr.contains("a panic outside the kit"),
+        "a panic outside the kit was not printed:\n{stderr}"
+    );
 }
