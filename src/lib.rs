@@ -3,6 +3,7 @@
 //! Option discovery for reinforcement learning by probabilistic inference: the facade over the
 //! workspace's crates and the `optinf` command-line program.
 
+pub use optinf_baselines as baselines;
 pub use optinf_components as components;
 pub use optinf_envs as envs;
 pub use optinf_framework as framework;

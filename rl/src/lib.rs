@@ -30,7 +30,6 @@
 //! ```
 
 pub mod advantage;
-pub mod baselines;
 pub mod dual;
 pub mod hireps;
 pub mod lspi;

@@ -9,9 +9,9 @@
 
 use std::time::Instant;
 
+use optinf_baselines::{BaselineSpec, DiscoveredOption, run_baseline};
 use optinf_framework::error::{Error, Result};
 use optinf_framework::registry::{Registry, split_kind};
-use optinf_rl::baselines::{BaselineSpec, DiscoveredOption, run_baseline};
 use serde::Serialize;
 use serde_json::{Value, json};
 

@@ -257,7 +257,7 @@ pub enum Method {
         /// The RL loop (its `iterations` × `episodes` should cover the comparison's episodes).
         rl: optinf_rl::rl_loop::RlSettings,
     },
-    /// A baseline of `optinf_rl::baselines` (`q_learning`, `q_cut`, `l_cut`).
+    /// A baseline of `optinf_baselines` (`q_learning`, `q_cut`, `l_cut`).
     Baseline {
         /// Name in tables and plots.
         name: String,
@@ -424,7 +424,7 @@ impl ExperimentSpec {
                     match m {
                         Method::Proposed { rl, .. } => rl.validate()?,
                         Method::Baseline { baseline, .. } => {
-                            optinf_rl::baselines::BaselineSpec::from_json(baseline)?;
+                            optinf_baselines::BaselineSpec::from_json(baseline)?;
                         }
                     }
                 }

@@ -22,9 +22,9 @@
 
 use rand::Rng;
 
-use super::experience::{GridDynamics, N_ACTIONS, Transition};
-use super::options::{GridOption, OptionSet};
-use super::q_learning::{LearnerSettings, QTable};
+use crate::experience::{GridDynamics, N_ACTIONS, Transition};
+use crate::options::{GridOption, OptionSet};
+use crate::q_learning::{LearnerSettings, QTable};
 
 /// What one episode did.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,14 +1,14 @@
 //! Runs flat Q-learning, Q-Cut and L-Cut with the defaults on the three 20×20 grid worlds and
 //! prints the steps to goal at a few episodes, the options found and the wall time.
 //!
-//! `cargo run -p optinf-rl --release --example baselines -- [episodes] [seed] [seeds]`
+//! `cargo run -p optinf-baselines --release --example baselines -- [episodes] [seed] [seeds]`
 //! (defaults: 200 episodes, seed 1, 1 seed). With `seeds` > 1 a second table gives the mean
 //! steps to goal over seeds `seed..seed + seeds` at the same episodes.
 
 use std::time::Instant;
 
+use optinf_baselines::{BaselineSpec, run_baseline};
 use optinf_envs::GridWorld;
-use optinf_rl::baselines::{BaselineSpec, run_baseline};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

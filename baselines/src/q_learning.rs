@@ -12,7 +12,7 @@ use optinf_framework::error::SpecError;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
-use super::experience::N_ACTIONS;
+use crate::experience::N_ACTIONS;
 
 /// How `Q(s, o)` of a new option starts in `s ∈ I_o` (ALGORITHMS §2.5 **\[OURS\]**).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -3,11 +3,11 @@
 
 #![allow(clippy::unwrap_used)]
 
+use optinf_baselines::q_learning::LearnerSettings;
+use optinf_baselines::qcut::QCutSettings;
+use optinf_baselines::replay::{ReplayMethod, ReplaySettings};
+use optinf_baselines::{BaselineSpec, run_baseline};
 use optinf_envs::GridWorld;
-use optinf_rl::baselines::q_learning::LearnerSettings;
-use optinf_rl::baselines::qcut::QCutSettings;
-use optinf_rl::baselines::replay::{ReplayMethod, ReplaySettings};
-use optinf_rl::baselines::{BaselineSpec, run_baseline};
 use serde_json::json;
 
 fn mean(x: &[usize]) -> f64 {
@@ -91,7 +91,7 @@ fn the_same_seed_gives_the_same_run() {
         );
         // The run serialises (the runner writes it as JSON).
         let text = serde_json::to_string(&a).unwrap();
-        let back: optinf_rl::baselines::BaselineRun = serde_json::from_str(&text).unwrap();
+        let back: optinf_baselines::BaselineRun = serde_json::from_str(&text).unwrap();
         assert_eq!(back.steps_to_goal, a.steps_to_goal);
     }
 }

@@ -17,7 +17,7 @@
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
-use super::experience::Transition;
+use crate::experience::Transition;
 
 /// A local transition graph (module docs).
 #[derive(Debug, Clone, PartialEq)]

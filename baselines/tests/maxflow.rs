@@ -3,8 +3,8 @@
 
 #![allow(clippy::unwrap_used)]
 
+use optinf_baselines::maxflow::{DEFAULT_TOLERANCE, min_cut};
 use optinf_framework::rng::seeded;
-use optinf_rl::baselines::maxflow::{DEFAULT_TOLERANCE, min_cut};
 use rand::{Rng, RngExt};
 
 /// Every s–t cut's value: `(value, source-side mask)` for every subset containing `s` and not `t`.

@@ -1,3 +1,5 @@
+//! # optinf-baselines
+//!
 //! The baselines of the paper's Fig. 5 comparison (Sect. 5.2.1): flat ε-greedy Q-learning,
 //! Q-Cut (Menache et al. 2002) and L-Cut (Şimşek et al. 2005) on the grid worlds, as specified in
 //! ALGORITHMS §1–3. [`run_baseline`] runs one of them for a number of episodes and reports the
@@ -20,7 +22,7 @@
 //! ALGORITHMS §8; unknown fields are refused):
 //!
 //! ```
-//! use optinf_rl::baselines::{BaselineSpec, run_baseline};
+//! use optinf_baselines::{BaselineSpec, run_baseline};
 //! let spec = BaselineSpec::from_json(&serde_json::json!({
 //!     "type": "q_cut",
 //!     "learner": {"epsilon": 0.1},

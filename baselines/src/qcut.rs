@@ -34,12 +34,12 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::DiscoveredOption;
-use super::experience::Transition;
-use super::graph::TransitionCounts;
-use super::maxflow::{DEFAULT_TOLERANCE, min_cut};
-use super::options::GridOption;
-use super::replay::{ReplaySettings, SubTask, learn_option_policy};
+use crate::DiscoveredOption;
+use crate::experience::Transition;
+use crate::graph::TransitionCounts;
+use crate::maxflow::{DEFAULT_TOLERANCE, min_cut};
+use crate::options::GridOption;
+use crate::replay::{ReplaySettings, SubTask, learn_option_policy};
 
 /// Q-Cut's settings (ALGORITHMS §2.4–2.7; defaults §8, all **\[OURS\]**).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,5 +1,5 @@
 //! L-Cut (Şimşek, Wolfe & Barto, ICML 2005; ALGORITHMS §3): after every episode, split the local
-//! graph of its transitions with the spectral normalized cut ([`super::ncut`]), count how often
+//! graph of its transitions with the spectral normalized cut ([`crate::ncut`]), count how often
 //! each state lies on the boundary of an accepted split, and make states that are hit
 //! consistently into subgoals with an option each.
 //!
@@ -25,13 +25,13 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::DiscoveredOption;
-use super::experience::Transition;
-use super::graph::TransitionCounts;
-use super::ncut::{LocalGraph, NCutSplit, spectral_ncut};
-use super::options::GridOption;
-use super::qcut::NewOption;
-use super::replay::{ReplaySettings, SubTask, learn_option_policy};
+use crate::DiscoveredOption;
+use crate::experience::Transition;
+use crate::graph::TransitionCounts;
+use crate::ncut::{LocalGraph, NCutSplit, spectral_ncut};
+use crate::options::GridOption;
+use crate::qcut::NewOption;
+use crate::replay::{ReplaySettings, SubTask, learn_option_policy};
 
 /// L-Cut's settings (ALGORITHMS §3; defaults §8).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -8,7 +8,7 @@
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
-use super::experience::Transition;
+use crate::experience::Transition;
 
 /// Transition counts over `cells` states (module docs).
 #[derive(Debug, Clone, PartialEq)]

@@ -25,7 +25,7 @@ use optinf_framework::error::SpecError;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
-use super::experience::{N_ACTIONS, Transition};
+use crate::experience::{N_ACTIONS, Transition};
 
 /// How an option's `Q_o` is computed from the stored transitions (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

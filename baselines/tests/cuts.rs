@@ -1,19 +1,19 @@
 //! Q-Cut and L-Cut on random-walk experience (ALGORITHMS §10.2–10.3): the toy two 5×5 rooms, the
 //! shared 20×20 `two_rooms` map (the doorway asserted) and `obstacles` (reported only).
 //!
-//! `cargo test -p optinf-rl --release --test baselines_cuts -- --nocapture` prints what each
+//! `cargo test -p optinf-baselines --release --test cuts -- --nocapture` prints what each
 //! method finds.
 
 #![allow(clippy::unwrap_used)]
 
+use optinf_baselines::experience::{GridDynamics, Transition, random_walk};
+use optinf_baselines::graph::TransitionCounts;
+use optinf_baselines::lcut::{LCutDiscovery, LCutSettings};
+use optinf_baselines::qcut::{CutCandidate, QCutDiscovery, QCutSettings, cut_procedure};
+use optinf_baselines::replay::ReplaySettings;
 use optinf_envs::grid::{Direction, GridSettings, MapSource};
 use optinf_envs::{GridMap, GridWorld};
 use optinf_framework::rng::seeded;
-use optinf_rl::baselines::experience::{GridDynamics, Transition, random_walk};
-use optinf_rl::baselines::graph::TransitionCounts;
-use optinf_rl::baselines::lcut::{LCutDiscovery, LCutSettings};
-use optinf_rl::baselines::qcut::{CutCandidate, QCutDiscovery, QCutSettings, cut_procedure};
-use optinf_rl::baselines::replay::ReplaySettings;
 use rand::RngExt;
 
 /// Two 5×5 rooms joined by a door in the middle of the wall column (51 free cells), start

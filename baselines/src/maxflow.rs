@@ -12,7 +12,7 @@
 //! Why not petgraph's `algo::dinics` (ALGORITHMS §9 suggests it): it compares residual capacities
 //! with exactly zero, so on `f64` capacities such as `1/3` rounding leaves residuals of ~1e-17
 //! that it keeps augmenting along, and it has no tolerance to pass. Ours takes `tol` (default
-//! 1e-12, §2.3) and is checked against a brute-force minimum cut (tests/baselines_maxflow.rs).
+//! 1e-12, §2.3) and is checked against a brute-force minimum cut (`baselines/tests/maxflow.rs`).
 
 use optinf_framework::error::{Error, Result};
 use std::collections::VecDeque;

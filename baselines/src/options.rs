@@ -5,7 +5,7 @@
 
 use optinf_framework::error::{Error, Result};
 
-use super::experience::N_ACTIONS;
+use crate::experience::N_ACTIONS;
 
 /// One deterministic option (module docs).
 #[derive(Debug, Clone, PartialEq)]
