@@ -1,22 +1,6 @@
-//! The REPS and HiREPS dual problems (ALGORITHMS §4.1–4.2), in stable log-sum-exp form with their
-//! analytic gradients, and their solvers (L-BFGS over (log η, v), and log ξ for HiREPS).
-//!
-//! These work on plain arrays — Bellman-error features Δφ_i, rewards r_i and (for HiREPS) the
-//! log-responsibilities λ_io = log p̃(o | s_i, a_i) — so they can be tested and used without an
-//! option model; the weighters in [`crate::reps`] and [`crate::hireps`] build those arrays.
-//!
-//! **REPS** (§4.1; Peters, Mülling & Altun 2010), with δ_i = r_i + vᵀΔφ_i, ℓ_i = δ_i/η,
-//! m = max_i ℓ_i, L = m + log((1/N) Σ_i exp(ℓ_i − m)):
-//!
-//! ```text
-//! g(η, v) = η ε + η L + λ_v ‖v‖²
-//! ŵ_i = exp(ℓ_i − m) / Σ_j exp(ℓ_j − m)
-//! ∂g/∂η = ε + L − Σ_i ŵ_i δ_i / η   (= ε − KL),     ∂g/∂v = Σ_i ŵ_i Δφ_i + 2 λ_v v
-//! KL = Σ_i ŵ_i log(N ŵ_i)
-//! ```
-//!
-//! **HiREPS** (§4.2; Daniel, Neumann & Peters 2012; the paper's Eq. 19–20), with
-//! ℓ_io = δ_i/η + (1 + ξ/η) λ_io and the sums running over (i, o):
+//! The HiREPS dual (docs/algorithms.md §HiREPS; Daniel, Neumann & Peters 2012; the paper's
+//! Eq. 19–20), with δ_i = r_i + vᵀΔφ_i, ℓ_io = δ_i/η + (1 + ξ/η) λ_io, m = max ℓ_io,
+//! L = m + log((1/N) Σ exp(ℓ_io − m)) and the sums running over (i, o):
 //!
 //! ```text
 //! g(η, ξ, v) = η ε + ξ κ + η L + λ_v ‖v‖²
@@ -27,331 +11,21 @@
 //! A responsibility p̃_io = 0 (λ = −∞) is a term of weight exactly 0: it is skipped, never
 //! evaluated as exp(−∞·0).
 //!
-//! Solving: on the standardised returns (r_i − r̄)/σ, σ = max(1, std_i r_i) (see [`standardized`]),
-//! L-BFGS ([`crate::optim`]) over (log η, v) with log η ∈ [log 1e-8, log 1e8], from v = 0
-//! and η₀ = max(1e-3, std_i(r_i) / √(2ε)) (exponential tilting of Gaussian advantages of std σ by
-//! 1/η gives KL ≈ σ²/(2η²)); stop when the gradient in (η, v) (and ξ) is below `tolerance` in the
-//! ∞-norm, or after `max_iterations`. HiREPS uses the active-set rule of §4.2: solve with ξ = 0; if
-//! the cross-entropy then exceeds κ, re-solve with ξ = e^ζ free, from the first solution.
+//! The active-set rule for ξ: solve with ξ = 0; if the cross-entropy then exceeds κ (by more than
+//! [`KAPPA_SLACK`]), re-solve with ξ free (ξ ∈ [[`XI_MIN`], [`XI_MAX`]]), from the first solution.
 
 use nalgebra::{DMatrix, DVector};
-// exp of a log-sum-exp term shifted by its maximum (argument ≤ 0): the vectorisable exp of the
-// E-step, relative error ≤ 2e-16.
+
+use super::shared::{
+    bellman_errors, check_samples, initial_eta, standardized, weighted_feature_sum,
+};
+use super::{DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN, XI_MAX, XI_MIN};
+use crate::optim::{LbfgsOptions, NewtonOptions, minimize, newton};
 use optinf_framework::em::fastexp::exp_neg;
 
-use serde::{Deserialize, Serialize};
-
-use crate::optim::{LbfgsOptions, NewtonOptions, minimize, newton};
-
-/// Lower bound of η, in units of [`return_scale`] (see [`standardized`]).
-pub const ETA_MIN: f64 = 1e-8;
-/// Upper bound of η, in units of [`return_scale`].
-pub const ETA_MAX: f64 = 1e8;
-/// Lower bound of ξ in the ξ-free solve (ξ = e^ζ never reaches 0), in units of [`return_scale`].
-pub const XI_MIN: f64 = 1e-12;
-/// Upper bound of ξ, in units of [`return_scale`].
-pub const XI_MAX: f64 = 1e8;
-
-/// σ = max(1, std_i r_i), the unit in which the solvers measure the returns.
-pub fn return_scale(rewards: &[f64]) -> f64 {
-    let n = rewards.len().max(1) as f64;
-    let mean = rewards.iter().sum::<f64>() / n;
-    let var = rewards.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n;
-    let sd = var.sqrt();
-    if sd.is_finite() { sd.max(1.0) } else { 1.0 }
-}
-
-/// The standardised returns (r_i − r̄)/σ ([`return_scale`]), with r̄ and σ.
-///
-/// Both duals are invariant under these changes of the returns, which is why the solvers work on
-/// the standardised returns and map the solution back:
-///
-/// * **Shift.** Subtracting c from every return changes neither the weights, the KL nor the
-///   gradient (ℓ_i and the log-sum-exp L both move by c/η) and lowers g by exactly c. Without
-///   it, constant returns of 1e9 at η = 1e-8 give exponents ℓ ≈ 1e17 whose difference
-///   L − Σ ŵ δ/η in ∂g/∂η is lost to rounding (≈ 16 against ε = 0.5).
-/// * **Scale.** Dividing the returns by σ and multiplying λ_v by σ divides the optimal η, ξ, v
-///   and g − c by σ and leaves the weights, the KL and every gradient component unchanged (so
-///   `tolerance` means the same). Without it, returns of magnitude 1e9 need η ≈ 1e9 >
-///   [`ETA_MAX`]: η stuck at its bound gives a KL of 3.9 instead of ε = 0.5
-///   (`tests/stress.rs`). Returns with a standard deviation up to 1 are not rescaled.
-pub fn standardized(rewards: &[f64]) -> (Vec<f64>, f64, f64) {
-    let n = rewards.len().max(1) as f64;
-    let mean = rewards.iter().sum::<f64>() / n;
-    let sigma = return_scale(rewards);
-    (
-        rewards.iter().map(|r| (r - mean) / sigma).collect(),
-        mean,
-        sigma,
-    )
-}
 /// The entropy bound counts as violated at ξ = 0 when the cross-entropy exceeds κ by more than
 /// this (rounding of responsibilities that sum to 1 must not trigger a second solve).
 pub const KAPPA_SLACK: f64 = 1e-10;
-
-/// The value and gradient of a dual at one point.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DualValue {
-    /// g.
-    pub value: f64,
-    /// ∂g/∂η.
-    pub d_eta: f64,
-    /// ∂g/∂ξ (0 for REPS).
-    pub d_xi: f64,
-    /// ∂g/∂v.
-    pub d_v: DVector<f64>,
-}
-
-/// The minimiser of a dual.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DualSolver {
-    /// Damped Newton over (η, \[ξ,\] v) with the exact Hessian ([`crate::optim::newton`]); the
-    /// default: it converges in a few dozen steps where L-BFGS stalls on ill-conditioned features.
-    #[default]
-    Newton,
-    /// L-BFGS over (log η, [log ξ,] v) ([`crate::optim::minimize`]).
-    Lbfgs,
-}
-
-/// Solver settings shared by REPS and HiREPS.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DualOptions {
-    /// Stop when ‖(∂g/∂η, ∂g/∂ξ, ∂g/∂v)‖∞ < tolerance (projected at the bounds).
-    pub tolerance: f64,
-    /// Iteration cap (per solve).
-    pub max_iterations: usize,
-    /// The minimiser.
-    pub solver: DualSolver,
-}
-
-impl Default for DualOptions {
-    fn default() -> Self {
-        DualOptions {
-            tolerance: 1e-6,
-            max_iterations: 1000,
-            solver: DualSolver::Newton,
-        }
-    }
-}
-
-fn bellman_errors(rewards: &[f64], dphi: &DMatrix<f64>, v: &[f64]) -> Vec<f64> {
-    // δ = r + Δφ v as one matrix–vector product.
-    let mut delta = DVector::from_column_slice(rewards);
-    delta.gemv(1.0, dphi, &DVector::from_column_slice(v), 1.0);
-    delta.data.into()
-}
-
-/// Σ_i w_i Δφ_i = Δφᵀ w (`features`: whether Δφ has columns and `w` was kept; if not, the
-/// empty vector).
-fn weighted_feature_sum(dphi: &DMatrix<f64>, w: &[f64], features: bool) -> DVector<f64> {
-    if !features {
-        return DVector::zeros(0);
-    }
-    dphi.tr_mul(&DVector::from_column_slice(w))
-}
-
-/// η₀ = max(1e-3, std(r) / √(2ε)) (ALGORITHMS §4.1), at most [`ETA_MAX`].
-pub fn initial_eta(rewards: &[f64], epsilon: f64) -> f64 {
-    let n = rewards.len() as f64;
-    let mean = rewards.iter().sum::<f64>() / n;
-    let var = rewards.iter().map(|r| (r - mean) * (r - mean)).sum::<f64>() / n;
-    (var.sqrt() / (2.0 * epsilon).sqrt()).clamp(1e-3, ETA_MAX)
-}
-
-/// The REPS dual of N samples.
-#[derive(Debug, Clone, Copy)]
-pub struct RepsProblem<'a> {
-    /// r_i.
-    pub rewards: &'a [f64],
-    /// Δφ_i, `N × m`.
-    pub dphi: &'a DMatrix<f64>,
-    /// KL bound ε > 0.
-    pub epsilon: f64,
-    /// λ_v ≥ 0.
-    pub lambda_v: f64,
-}
-
-/// The REPS dual at its optimum.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RepsSolution {
-    /// η.
-    pub eta: f64,
-    /// v.
-    pub v: DVector<f64>,
-    /// log d_i = ℓ_i − max ℓ (any constant shift is irrelevant).
-    pub log_weights: Vec<f64>,
-    /// The normalised weights ŵ_i.
-    pub normalized: Vec<f64>,
-    /// KL achieved, Σ ŵ_i log(N ŵ_i).
-    pub kl: f64,
-    /// ‖Σ_i ŵ_i Δφ_i‖∞, the feature constraint's residual.
-    pub feature_residual: f64,
-    /// g at the optimum.
-    pub value: f64,
-    /// L-BFGS iterations.
-    pub iterations: usize,
-    /// Whether the gradient test passed.
-    pub converged: bool,
-}
-
-impl RepsProblem<'_> {
-    fn check(&self) -> Result<(), String> {
-        if self.rewards.is_empty() {
-            return Err("no samples".into());
-        }
-        if self.dphi.nrows() != self.rewards.len() {
-            return Err(format!(
-                "{} feature rows for {} rewards",
-                self.dphi.nrows(),
-                self.rewards.len()
-            ));
-        }
-        if let Some(v) = self
-            .rewards
-            .iter()
-            .chain(self.dphi.iter())
-            .find(|v| !v.is_finite())
-        {
-            return Err(format!("rewards and features must be finite, found {v}"));
-        }
-        Ok(())
-    }
-
-    /// ℓ_i, m and S = Σ exp(ℓ_i − m).
-    fn exponents(&self, eta: f64, v: &[f64]) -> (Vec<f64>, Vec<f64>, f64, f64) {
-        let delta = bellman_errors(self.rewards, self.dphi, v);
-        let ell: Vec<f64> = delta.iter().map(|d| d / eta).collect();
-        let m = ell.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let s: f64 = ell.iter().map(|l| exp_neg(l - m)).sum();
-        (delta, ell, m, s)
-    }
-
-    /// g(η, v) and its gradient.
-    pub fn dual(&self, eta: f64, v: &[f64]) -> DualValue {
-        let n = self.rewards.len() as f64;
-        let (delta, ell, m, s) = self.exponents(eta, v);
-        let l = m + (s / n).ln();
-        let w: Vec<f64> = ell.iter().map(|l| exp_neg(l - m) / s).collect();
-        let wd: f64 = w.iter().zip(&delta).map(|(w, d)| w * d).sum();
-        let mut d_v = weighted_feature_sum(self.dphi, &w, true);
-        let mut reg = 0.0;
-        for j in 0..v.len() {
-            d_v[j] += 2.0 * self.lambda_v * v[j];
-            reg += v[j] * v[j];
-        }
-        DualValue {
-            value: eta * self.epsilon + eta * l + self.lambda_v * reg,
-            d_eta: self.epsilon + l - wd / eta,
-            d_xi: 0.0,
-            d_v,
-        }
-    }
-
-    /// The weights and statistics at (η, v).
-    pub fn at(&self, eta: f64, v: &[f64]) -> RepsSolution {
-        let n = self.rewards.len() as f64;
-        let (_, ell, m, s) = self.exponents(eta, v);
-        let log_weights: Vec<f64> = ell.iter().map(|l| l - m).collect();
-        let normalized: Vec<f64> = log_weights.iter().map(|l| exp_neg(*l) / s).collect();
-        let kl = normalized
-            .iter()
-            .filter(|w| **w > 0.0)
-            .map(|w| w * (n * w).ln())
-            .sum();
-        let feature_residual = (0..self.dphi.ncols())
-            .map(|j| {
-                (0..normalized.len())
-                    .map(|i| normalized[i] * self.dphi[(i, j)])
-                    .sum::<f64>()
-                    .abs()
-            })
-            .fold(0.0, f64::max);
-        RepsSolution {
-            eta,
-            v: DVector::from_column_slice(v),
-            log_weights,
-            normalized,
-            kl,
-            feature_residual,
-            value: self.dual(eta, v).value,
-            iterations: 0,
-            converged: false,
-        }
-    }
-
-    /// Minimises the dual (on the [`standardized`] returns; the solution is mapped back).
-    pub fn solve(&self, options: &DualOptions) -> Result<RepsSolution, String> {
-        self.check()?;
-        let (rewards, shift, sigma) = standardized(self.rewards);
-        let standard = RepsProblem {
-            rewards: &rewards,
-            lambda_v: self.lambda_v * sigma,
-            ..*self
-        };
-        let p = &standard;
-        let k = self.dphi.ncols();
-        if options.solver == DualSolver::Newton {
-            // REPS is HiREPS with one option of responsibility 1 and ξ = 0.
-            let zero = DMatrix::zeros(rewards.len(), 1);
-            let hi = HiRepsProblem {
-                rewards: &rewards,
-                dphi: self.dphi,
-                log_resp: &zero,
-                epsilon: self.epsilon,
-                kappa: 0.0,
-                lambda_v: p.lambda_v,
-            };
-            let mut x0 = vec![initial_eta(&rewards, self.epsilon)];
-            x0.extend(std::iter::repeat_n(0.0, k));
-            let r = hi.newton_solve(&x0, false, options);
-            let mut sol = p.at(r.x[0], &r.x[1..]);
-            sol.eta *= sigma;
-            sol.v *= sigma;
-            sol.value = shift + sigma * sol.value;
-            sol.iterations = r.iterations;
-            sol.converged = r.converged;
-            return Ok(sol);
-        }
-        let mut x0 = vec![initial_eta(&rewards, self.epsilon).ln()];
-        x0.extend(std::iter::repeat_n(0.0, k));
-        let mut lower = vec![ETA_MIN.ln()];
-        lower.extend(std::iter::repeat_n(f64::NEG_INFINITY, k));
-        let mut upper = vec![ETA_MAX.ln()];
-        upper.extend(std::iter::repeat_n(f64::INFINITY, k));
-        let f = |x: &[f64]| {
-            let eta = x[0].exp();
-            let d = p.dual(eta, &x[1..]);
-            let mut g = vec![d.d_eta * eta];
-            g.extend(d.d_v.iter());
-            (d.value, g)
-        };
-        let scale = |x: &[f64]| {
-            let mut s = vec![x[0].exp()];
-            s.extend(std::iter::repeat_n(1.0, k));
-            s
-        };
-        let r = minimize(
-            f,
-            scale,
-            &x0,
-            &lower,
-            &upper,
-            &LbfgsOptions {
-                tolerance: options.tolerance,
-                max_iterations: options.max_iterations,
-                memory: 10,
-            },
-        );
-        let mut sol = p.at(r.x[0].exp(), &r.x[1..]);
-        sol.eta *= sigma;
-        sol.v *= sigma;
-        sol.value = shift + sigma * sol.value;
-        sol.iterations = r.iterations;
-        sol.converged = r.converged;
-        Ok(sol)
-    }
-}
 
 /// The HiREPS dual of N samples and K options.
 #[derive(Debug, Clone, Copy)]
@@ -414,13 +88,7 @@ struct HiExponents {
 
 impl HiRepsProblem<'_> {
     fn check(&self) -> Result<(), String> {
-        RepsProblem {
-            rewards: self.rewards,
-            dphi: self.dphi,
-            epsilon: self.epsilon,
-            lambda_v: self.lambda_v,
-        }
-        .check()?;
+        check_samples(self.rewards, self.dphi)?;
         if self.log_resp.nrows() != self.rewards.len() || self.log_resp.ncols() == 0 {
             return Err(format!(
                 "responsibilities are {}×{}, expected {}×K with K ≥ 1",
@@ -719,7 +387,7 @@ impl HiRepsProblem<'_> {
     }
 
     /// Newton on (η, \[ξ,\] v) from `x0` (natural variables), within the bounds of η and ξ.
-    fn newton_solve(
+    pub(super) fn newton_solve(
         &self,
         x0: &[f64],
         with_xi: bool,
@@ -869,33 +537,4 @@ impl HiRepsProblem<'_> {
             ..sol
         })
     }
-}
-
-/// Scales value-feature differences column by column: Δφ_j / σ_j, σ_j the standard deviation of
-/// feature j over the batch's states and next states pooled (the mean cancels in Δφ = φ(s') −
-/// φ(s), so centring is implicit). A constant column (σ_j ≤ 1e-12 · max(1, |φ_j|)) keeps its
-/// scale; its Δφ is 0 anyway. Returns Δφ in normalised units.
-pub fn normalized_feature_differences(phi: &DMatrix<f64>, next_phi: &DMatrix<f64>) -> DMatrix<f64> {
-    let n = phi.nrows();
-    let m = phi.ncols();
-    let mut out = next_phi - phi;
-    for j in 0..m {
-        let col = phi
-            .column(j)
-            .iter()
-            .chain(next_phi.column(j).iter())
-            .copied()
-            .collect::<Vec<_>>();
-        let len = col.len() as f64;
-        let mean = col.iter().sum::<f64>() / len;
-        let var = col.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / len;
-        let sd = var.sqrt();
-        let size = col.iter().fold(1.0f64, |a, x| a.max(x.abs()));
-        if sd > 1e-12 * size {
-            for i in 0..n {
-                out[(i, j)] /= sd;
-            }
-        }
-    }
-    out
 }
