@@ -260,7 +260,7 @@ impl HiReps {
                 max_iterations: self.settings.max_iterations,
                 solver: self.settings.solver,
             })
-            .map_err(|m| Error::numerical(&self.place, m))?;
+            .map_err(|e| Error::numerical(&self.place, e))?;
         Ok((tr, sol, kappa, entropy_old))
     }
 }

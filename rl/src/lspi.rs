@@ -193,7 +193,7 @@ pub fn lspi_tabular(
             next: (!tr.done()[i]).then_some(s2[i]),
         })
         .collect();
-    let stats = TabularStats::new(states, actions, &samples).map_err(|m| Error::input(place, m))?;
+    let stats = TabularStats::new(states, actions, &samples).map_err(|e| Error::input(place, e))?;
     let mut w = vec![0.0; states * actions];
     let mut policy = greedy_tabular(&w, states, actions);
     let mut warm: Option<Vec<f64>> = None;
@@ -209,7 +209,7 @@ pub fn lspi_tabular(
             settings.delta,
             warm.as_deref(),
         )
-        .map_err(|m| Error::numerical(place, m))?;
+        .map_err(|e| Error::numerical(place, e))?;
         last_change = sol
             .w
             .iter()

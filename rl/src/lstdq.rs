@@ -27,6 +27,47 @@
 
 use nalgebra::{DMatrix, DVector};
 
+/// Why a tabular LSTDQ cannot be set up: each variant names the offending input and the table it
+/// must fit.
+///
+/// The LSPI weighter maps it into the framework's error with its place; the message is the
+/// variant's text (the `From<LstdqError> for String` below, so that `Error::input(place, e)`
+/// takes it directly).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LstdqError {
+    /// A sample's state, action or next state is outside the table.
+    #[error("sample {sample} ({s}, {a}, {next:?}) is outside {states} states × {actions} actions")]
+    SampleOutside {
+        /// The sample's index.
+        sample: usize,
+        /// Its state.
+        s: usize,
+        /// Its action.
+        a: usize,
+        /// Its next state (`None`: terminal).
+        next: Option<usize>,
+        /// |S| of the table.
+        states: usize,
+        /// |A| of the table.
+        actions: usize,
+    },
+    /// The policy does not give one action in `0..actions` for each state.
+    #[error("the policy must give one action in 0..{actions} for each of {states} states")]
+    Policy {
+        /// |S| of the table.
+        states: usize,
+        /// |A| of the table.
+        actions: usize,
+    },
+}
+
+impl From<LstdqError> for String {
+    fn from(e: LstdqError) -> String {
+        e.to_string()
+    }
+}
+
 /// Convergence target of the tabular solver: relative error bound on V.
 pub const TABULAR_TOLERANCE: f64 = 1e-12;
 /// Symmetric Gauss–Seidel sweeps before the tabular solver falls back to a dense LU.
@@ -60,18 +101,26 @@ pub struct TabularStats {
 
 impl TabularStats {
     /// Counts the samples. Panics never: indices outside the table are the caller's error and are
-    /// reported as `Err` with the sample index.
-    pub fn new(states: usize, actions: usize, samples: &[TabularSample]) -> Result<Self, String> {
+    /// reported as [`LstdqError::SampleOutside`] with the sample index.
+    pub fn new(
+        states: usize,
+        actions: usize,
+        samples: &[TabularSample],
+    ) -> Result<Self, LstdqError> {
         let k = states * actions;
         let mut counts = vec![0.0; k];
         let mut reward_sums = vec![0.0; k];
         let mut edges: Vec<(usize, usize)> = Vec::with_capacity(samples.len());
         for (i, x) in samples.iter().enumerate() {
             if x.s >= states || x.a >= actions || x.next.is_some_and(|n| n >= states) {
-                return Err(format!(
-                    "sample {i} ({}, {}, {:?}) is outside {states} states × {actions} actions",
-                    x.s, x.a, x.next
-                ));
+                return Err(LstdqError::SampleOutside {
+                    sample: i,
+                    s: x.s,
+                    a: x.a,
+                    next: x.next,
+                    states,
+                    actions,
+                });
             }
             let p = x.s * actions + x.a;
             counts[p] += 1.0;
@@ -162,7 +211,7 @@ pub fn lstdq_tabular(
     gamma: f64,
     delta: f64,
     warm: Option<&[f64]>,
-) -> Result<TabularSolution, String> {
+) -> Result<TabularSolution, LstdqError> {
     lstdq_tabular_with(stats, policy, gamma, delta, warm, TABULAR_MAX_SWEEPS)
 }
 
@@ -174,13 +223,14 @@ pub fn lstdq_tabular_with(
     delta: f64,
     warm: Option<&[f64]>,
     max_sweeps: usize,
-) -> Result<TabularSolution, String> {
+) -> Result<TabularSolution, LstdqError> {
     let ns = stats.states;
     let na = stats.actions;
     if policy.len() != ns || policy.iter().any(|&a| a >= na) {
-        return Err(format!(
-            "the policy must give one action in 0..{na} for each of {ns} states"
-        ));
+        return Err(LstdqError::Policy {
+            states: ns,
+            actions: na,
+        });
     }
     // Reduced system over the states whose policy pair was visited (the others have V = 0).
     let pair = |s: usize| s * na + policy[s];
@@ -424,6 +474,39 @@ mod tests {
             }],
         )
         .unwrap_err();
-        assert!(e.contains("sample 0"), "{e}");
+        assert_eq!(
+            e,
+            LstdqError::SampleOutside {
+                sample: 0,
+                s: 0,
+                a: 2,
+                next: None,
+                states: 2,
+                actions: 2
+            }
+        );
+        assert_eq!(
+            e.to_string(),
+            "sample 0 (0, 2, None) is outside 2 states × 2 actions"
+        );
+    }
+
+    #[test]
+    fn a_policy_of_the_wrong_shape_is_refused() {
+        let stats = TabularStats::new(2, 2, &[]).unwrap();
+        for policy in [vec![0], vec![0, 2]] {
+            let e = lstdq_tabular(&stats, &policy, 0.9, 1e-6, None).unwrap_err();
+            assert_eq!(
+                e,
+                LstdqError::Policy {
+                    states: 2,
+                    actions: 2
+                }
+            );
+            assert_eq!(
+                e.to_string(),
+                "the policy must give one action in 0..2 for each of 2 states"
+            );
+        }
     }
 }

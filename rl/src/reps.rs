@@ -253,7 +253,7 @@ impl Weighter for Reps {
                 max_iterations: self.settings.max_iterations,
                 solver: self.settings.solver,
             })
-            .map_err(|m| Error::numerical(&self.place, m))?;
+            .map_err(|e| Error::numerical(&self.place, e))?;
         let mut diagnostics = BTreeMap::new();
         diagnostics.insert("kl".into(), sol.kl);
         diagnostics.insert("eta".into(), sol.eta);

@@ -529,3 +529,84 @@ fn newton_converges_on_nearly_collinear_value_features() {
         n.feature_residual
     );
 }
+
+#[test]
+fn bad_arrays_are_typed_errors_with_their_message() {
+    use optinf_rl::dual::DualError;
+    let s = synthetic(3, 4, 2, 2, 1.0);
+    let opts = DualOptions::default();
+    let reps = |rewards: &[f64], dphi: &DMatrix<f64>| {
+        RepsProblem {
+            rewards,
+            dphi,
+            epsilon: 0.5,
+            lambda_v: 1e-6,
+        }
+        .solve(&opts)
+        .unwrap_err()
+    };
+    let hireps = |log_resp: &DMatrix<f64>| {
+        HiRepsProblem {
+            rewards: &s.rewards,
+            dphi: &s.dphi,
+            log_resp,
+            epsilon: 0.5,
+            kappa: 0.5,
+            lambda_v: 1e-6,
+        }
+        .solve(&opts)
+        .unwrap_err()
+    };
+    let cases: Vec<(DualError, DualError, &str)> = vec![
+        (
+            reps(&[], &DMatrix::zeros(0, 2)),
+            DualError::NoSamples,
+            "no samples",
+        ),
+        (
+            reps(&s.rewards[..3], &s.dphi),
+            DualError::FeatureRows {
+                rows: 4,
+                rewards: 3,
+            },
+            "4 feature rows for 3 rewards",
+        ),
+        (
+            reps(&[0.0, f64::INFINITY, 1.0, 2.0], &s.dphi),
+            DualError::NonFinite {
+                value: f64::INFINITY,
+            },
+            "rewards and features must be finite, found inf",
+        ),
+        (
+            hireps(&DMatrix::zeros(4, 0)),
+            DualError::ResponsibilityShape {
+                rows: 4,
+                cols: 0,
+                samples: 4,
+            },
+            "responsibilities are 4×0, expected 4×K with K ≥ 1",
+        ),
+        (
+            hireps(&DMatrix::from_element(4, 2, 0.5)),
+            DualError::LogResponsibility { value: 0.5 },
+            "log-responsibilities must be ≤ 0 (probabilities ≤ 1; −∞ for 0), found 0.5",
+        ),
+        (
+            hireps(&DMatrix::from_fn(4, 2, |i, _| {
+                if i == 2 {
+                    f64::NEG_INFINITY
+                } else {
+                    -(2f64.ln())
+                }
+            })),
+            DualError::ZeroResponsibility { sample: 2 },
+            "sample 2 has zero responsibility for every option",
+        ),
+    ];
+    for (got, want, message) in cases {
+        assert_eq!(got, want);
+        assert_eq!(got.to_string(), message);
+        assert_eq!(String::from(got), message);
+    }
+}

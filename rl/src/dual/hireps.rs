@@ -19,7 +19,7 @@ use nalgebra::{DMatrix, DVector};
 use super::shared::{
     bellman_errors, check_samples, initial_eta, standardized, weighted_feature_sum,
 };
-use super::{DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN, XI_MAX, XI_MIN};
+use super::{DualError, DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN, XI_MAX, XI_MIN};
 use crate::optim::{LbfgsOptions, NewtonOptions, minimize, newton};
 use optinf_framework::em::fastexp::exp_neg;
 
@@ -87,30 +87,25 @@ struct HiExponents {
 }
 
 impl HiRepsProblem<'_> {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), DualError> {
         check_samples(self.rewards, self.dphi)?;
         if self.log_resp.nrows() != self.rewards.len() || self.log_resp.ncols() == 0 {
-            return Err(format!(
-                "responsibilities are {}×{}, expected {}×K with K ≥ 1",
-                self.log_resp.nrows(),
-                self.log_resp.ncols(),
-                self.rewards.len()
-            ));
+            return Err(DualError::ResponsibilityShape {
+                rows: self.log_resp.nrows(),
+                cols: self.log_resp.ncols(),
+                samples: self.rewards.len(),
+            });
         }
         if let Some(v) = self
             .log_resp
             .iter()
             .find(|v| v.is_nan() || **v == f64::INFINITY || **v > 1e-9)
         {
-            return Err(format!(
-                "log-responsibilities must be ≤ 0 (probabilities ≤ 1; −∞ for 0), found {v}"
-            ));
+            return Err(DualError::LogResponsibility { value: *v });
         }
         for i in 0..self.log_resp.nrows() {
             if self.log_resp.row(i).iter().all(|v| *v == f64::NEG_INFINITY) {
-                return Err(format!(
-                    "sample {i} has zero responsibility for every option"
-                ));
+                return Err(DualError::ZeroResponsibility { sample: i });
             }
         }
         Ok(())
@@ -421,7 +416,7 @@ impl HiRepsProblem<'_> {
 
     /// Minimises the dual with the active-set rule for ξ (on the [`standardized`] returns; the
     /// solution is mapped back).
-    pub fn solve(&self, options: &DualOptions) -> Result<HiRepsSolution, String> {
+    pub fn solve(&self, options: &DualOptions) -> Result<HiRepsSolution, DualError> {
         self.check()?;
         let (rewards, shift, sigma) = standardized(self.rewards);
         let standard = HiRepsProblem {
@@ -437,7 +432,7 @@ impl HiRepsProblem<'_> {
         Ok(sol)
     }
 
-    fn solve_standardized(&self, options: &DualOptions) -> Result<HiRepsSolution, String> {
+    fn solve_standardized(&self, options: &DualOptions) -> Result<HiRepsSolution, DualError> {
         let (eta_min, eta_max) = (ETA_MIN, ETA_MAX);
         let (xi_min, xi_max) = (XI_MIN, XI_MAX);
         let m = self.dphi.ncols();

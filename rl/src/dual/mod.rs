@@ -10,6 +10,7 @@
 //! | [`reps`] | the REPS dual g(η, v) under a KL bound ε ([`RepsProblem`]) |
 //! | [`hireps`] | the HiREPS dual g(η, ξ, v), adding the entropy bound κ ([`HiRepsProblem`]) |
 //! | [`shared`] | what both use: the standardised returns, η₀, the Bellman errors, the feature scaling |
+//! | [`error`] | [`DualError`], what was wrong with a problem's arrays |
 //!
 //! Solving (docs/algorithms.md §REPS): on the standardised returns (r_i − r̄)/σ,
 //! σ = max(1, std_i r_i) (see [`standardized`]), from v = 0 and η₀ = max(1e-3, std_i(r_i) / √(2ε))
@@ -20,6 +21,7 @@
 //! after `max_iterations`. HiREPS uses an active-set rule for ξ: solve with ξ = 0; if the
 //! cross-entropy then exceeds κ, re-solve with ξ free, from the first solution.
 
+pub mod error;
 pub mod hireps;
 pub mod reps;
 pub mod shared;
@@ -27,6 +29,7 @@ pub mod shared;
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
+pub use error::DualError;
 pub use hireps::{HiRepsProblem, HiRepsSolution, KAPPA_SLACK};
 pub use reps::{RepsProblem, RepsSolution};
 pub use shared::{initial_eta, normalized_feature_differences, return_scale, standardized};

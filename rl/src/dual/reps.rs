@@ -17,7 +17,7 @@ use super::hireps::HiRepsProblem;
 use super::shared::{
     bellman_errors, check_samples, initial_eta, standardized, weighted_feature_sum,
 };
-use super::{DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN};
+use super::{DualError, DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN};
 use crate::optim::{LbfgsOptions, minimize};
 use optinf_framework::em::fastexp::exp_neg;
 
@@ -58,7 +58,7 @@ pub struct RepsSolution {
 }
 
 impl RepsProblem<'_> {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), DualError> {
         check_samples(self.rewards, self.dphi)
     }
 
@@ -125,7 +125,7 @@ impl RepsProblem<'_> {
     }
 
     /// Minimises the dual (on the [`standardized`] returns; the solution is mapped back).
-    pub fn solve(&self, options: &DualOptions) -> Result<RepsSolution, String> {
+    pub fn solve(&self, options: &DualOptions) -> Result<RepsSolution, DualError> {
         self.check()?;
         let (rewards, shift, sigma) = standardized(self.rewards);
         let standard = RepsProblem {

@@ -4,23 +4,22 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::ETA_MAX;
+use super::{DualError, ETA_MAX};
 
 /// Checks the arrays both duals read: at least one sample, one feature row per reward, and only
 /// finite rewards and features.
-pub(super) fn check_samples(rewards: &[f64], dphi: &DMatrix<f64>) -> Result<(), String> {
+pub(super) fn check_samples(rewards: &[f64], dphi: &DMatrix<f64>) -> Result<(), DualError> {
     if rewards.is_empty() {
-        return Err("no samples".into());
+        return Err(DualError::NoSamples);
     }
     if dphi.nrows() != rewards.len() {
-        return Err(format!(
-            "{} feature rows for {} rewards",
-            dphi.nrows(),
-            rewards.len()
-        ));
+        return Err(DualError::FeatureRows {
+            rows: dphi.nrows(),
+            rewards: rewards.len(),
+        });
     }
     if let Some(v) = rewards.iter().chain(dphi.iter()).find(|v| !v.is_finite()) {
-        return Err(format!("rewards and features must be finite, found {v}"));
+        return Err(DualError::NonFinite { value: *v });
     }
     Ok(())
 }
