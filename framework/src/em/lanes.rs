@@ -367,11 +367,10 @@ const INV_FACTORIAL: [f64; 14] = [
     1.0 / 6_227_020_800.0,
 ];
 
-/// exp(x) for x ≤ 0 on every lane (x > 0 gives 1; NaN must not be passed), the method of
-/// [`crate::em::fastexp::exp_neg`] with fused multiply–adds: x = k ln 2 + r with |r| ≤ ln 2 / 2
-/// (Cody–Waite), the degree-13 Taylor polynomial of exp(r) by Estrin's scheme (dependency depth 4
-/// instead of Horner's 13, which made the E-step wait on its exponentials) and 2^k from the
-/// exponent bits. Relative error < 5e-16 over (−708, 0] (tested against `f64::exp`). From −708 down
+/// exp(x) for x ≤ 0 on every lane (x > 0 gives 1; NaN must not be passed), with fused
+/// multiply–adds: x = k ln 2 + r with |r| ≤ ln 2 / 2 (Cody–Waite range reduction), the degree-13
+/// Taylor polynomial of exp(r) by Estrin's scheme (dependency depth 4 instead of Horner's 13,
+/// which made the E-step wait on its exponentials) and 2^k from the exponent bits. Relative error < 5e-16 over (−708, 0] (tested against `f64::exp`). From −708 down
 /// the result is 0 instead of a subnormal number: a likelihood e^−708 times smaller than the
 /// step's most likely option's changes no posterior, while subnormal arithmetic runs one to two
 /// orders of magnitude slower on x86 (every impossible action, log-likelihood −∞, would pay it).

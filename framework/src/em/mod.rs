@@ -4,7 +4,6 @@
 
 pub mod engine;
 pub mod estep;
-pub mod fastexp;
 mod fit;
 pub mod forward_backward;
 pub mod init;

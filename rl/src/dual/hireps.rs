@@ -16,12 +16,12 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::exp::exp_neg;
 use super::shared::{
     bellman_errors, check_samples, initial_eta, standardized, weighted_feature_sum,
 };
 use super::{DualError, DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN, XI_MAX, XI_MIN};
 use crate::optim::{LbfgsOptions, NewtonOptions, minimize, newton};
-use optinf_framework::em::fastexp::exp_neg;
 
 /// The entropy bound counts as violated at ξ = 0 when the cross-entropy exceeds κ by more than
 /// this (rounding of responsibilities that sum to 1 must not trigger a second solve).

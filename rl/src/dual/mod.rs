@@ -11,6 +11,7 @@
 //! | [`hireps`] | the HiREPS dual g(η, ξ, v), adding the entropy bound κ ([`HiRepsProblem`]) |
 //! | [`shared`] | what both use: the standardised returns, η₀, the Bellman errors, the feature scaling |
 //! | [`error`] | [`DualError`], what was wrong with a problem's arrays |
+//! | [`exp`] | the vectorisable exp(x) for x ≤ 0 of the log-sum-exp terms |
 //!
 //! Solving (docs/algorithms.md §REPS): on the standardised returns (r_i − r̄)/σ,
 //! σ = max(1, std_i r_i) (see [`standardized`]), from v = 0 and η₀ = max(1e-3, std_i(r_i) / √(2ε))
@@ -22,6 +23,7 @@
 //! cross-entropy then exceeds κ, re-solve with ξ free, from the first solution.
 
 pub mod error;
+pub mod exp;
 pub mod hireps;
 pub mod reps;
 pub mod shared;

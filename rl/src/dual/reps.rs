@@ -13,13 +13,13 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::exp::exp_neg;
 use super::hireps::HiRepsProblem;
 use super::shared::{
     bellman_errors, check_samples, initial_eta, standardized, weighted_feature_sum,
 };
 use super::{DualError, DualOptions, DualSolver, DualValue, ETA_MAX, ETA_MIN};
 use crate::optim::{LbfgsOptions, minimize};
-use optinf_framework::em::fastexp::exp_neg;
 
 /// The REPS dual of N samples.
 #[derive(Debug, Clone, Copy)]

@@ -1,13 +1,22 @@
-//! exp(x) for x ≤ 0, written so that the compiler can vectorise loops over it.
+//! exp(x) for x ≤ 0: the exponential of the duals' log-sum-exp terms exp(ℓ − m), whose arguments
+//! are shifted by their maximum and so never positive.
 //!
-//! The E-step exponentiates every shifted log-likelihood twice (forward and backward pass), and
-//! the C library's `exp` is an opaque call that stops vectorisation and costs several
-//! nanoseconds. This is the textbook method (Cody–Waite range reduction, a polynomial, exponent
-//! bits) in straight-line code: x = k ln 2 + r with |r| ≤ ln 2 / 2, exp(r) by its Taylor series to
-//! degree 13 (truncation error < 4e-18 relative), and 2^k applied as two factors so that
-//! subnormal results round correctly. Relative error ≤ 2e-16 over [−708, 0] and correct
-//! underflow to 0 below −745 (tested against `f64::exp`); x = −∞ gives 0. No crate offers this
-//! with these guarantees for f64 without `unsafe` SIMD intrinsics, hence the hand-written code.
+//! Why a hand-written exponential: `f64::exp` is a call into the C library, opaque to the
+//! compiler, so a loop over it is never vectorised. This is straight-line arithmetic (no calls,
+//! no branches, no float-to-integer conversion), which the compiler can vectorise. The method is
+//! the textbook one: Cody–Waite range reduction x = k ln 2 + r with |r| ≤ ln 2 / 2 (ln 2 split in
+//! two parts so that k · `LN2_HI` is exact), exp(r) by its Taylor polynomial of degree 13 in
+//! Horner form (truncation error < 4e-18 relative), and 2^k built from the exponent bits, applied
+//! as two factors so that subnormal results round correctly.
+//!
+//! Accuracy: relative error below 2e-16 (about one unit in the last place) over [−708, 0]; below
+//! that the results are subnormal and underflow to 0 from about −745 on, as `f64::exp` does; x = −∞
+//! gives 0 and x = 0 gives 1 exactly (the tests compare with `f64::exp`).
+//!
+//! The framework's E-step has an exponential of its own, evaluated lane by lane with fused
+//! multiply–adds and flushing to 0 below −708; its results differ from these in the last bits.
+//! This one is kept exactly as it is, so that the REPS and HiREPS weights stay bit for bit the same
+//! (RL runs amplify last-bit differences).
 
 const LOG2E: f64 = std::f64::consts::LOG2_E;
 // ln 2 split so that k · LN2_HI is exact for |k| < 2^11 (Cody–Waite).
