@@ -1,4 +1,4 @@
-//! The HiREPS dual (docs/algorithms.md §HiREPS; Daniel, Neumann & Peters 2012; the paper's
+//! The HiREPS dual (`docs/algorithms.md#hireps`; Daniel, Neumann & Peters 2012; the paper's
 //! Eq. 19–20), with δ_i = r_i + vᵀΔφ_i, ℓ_io = δ_i/η + (1 + ξ/η) λ_io, m = max ℓ_io,
 //! L = m + log((1/N) Σ exp(ℓ_io − m)) and the sums running over (i, o):
 //!

@@ -13,7 +13,7 @@
 //! | [`error`] | [`DualError`], what was wrong with a problem's arrays |
 //! | [`exp`] | the vectorisable exp(x) for x ≤ 0 of the log-sum-exp terms |
 //!
-//! Solving (docs/algorithms.md §REPS): on the standardised returns (r_i − r̄)/σ,
+//! Solving (`docs/algorithms.md#dual-solvers`): on the standardised returns (r_i − r̄)/σ,
 //! σ = max(1, std_i r_i) (see [`standardized`]), from v = 0 and η₀ = max(1e-3, std_i(r_i) / √(2ε))
 //! (exponential tilting of Gaussian advantages of std σ by 1/η gives KL ≈ σ²/(2η²)), either by
 //! damped Newton over (η, v) with the exact Hessian ([`DualSolver::Newton`], the default) or by

@@ -1,4 +1,4 @@
-//! The REPS dual (docs/algorithms.md §REPS; Peters, Mülling & Altun 2010), with
+//! The REPS dual (`docs/algorithms.md#reps`; Peters, Mülling & Altun 2010), with
 //! δ_i = r_i + vᵀΔφ_i, ℓ_i = δ_i/η, m = max_i ℓ_i, L = m + log((1/N) Σ_i exp(ℓ_i − m)):
 //!
 //! ```text

@@ -74,7 +74,7 @@ pub(super) fn weighted_feature_sum(dphi: &DMatrix<f64>, w: &[f64], features: boo
     dphi.tr_mul(&DVector::from_column_slice(w))
 }
 
-/// η₀ = max(1e-3, std(r) / √(2ε)) (docs/algorithms.md §REPS), at most [`ETA_MAX`].
+/// η₀ = max(1e-3, std(r) / √(2ε)) (`docs/algorithms.md#dual-solvers`), at most [`ETA_MAX`].
 pub fn initial_eta(rewards: &[f64], epsilon: f64) -> f64 {
     let n = rewards.len() as f64;
     let mean = rewards.iter().sum::<f64>() / n;
