@@ -5,6 +5,7 @@
 //! models from typed specs with every built-in kind ([`build`], [`fit`]), and runs experiment
 //! specs into run folders ([`experiment`]). The `optinf` program is the crate `optinf-cli`.
 
+pub use optinf_baselines as baselines;
 pub use optinf_components as components;
 pub use optinf_envs as envs;
 pub use optinf_framework as framework;
