@@ -5,8 +5,8 @@
 use std::path::Path;
 
 use optinf_framework::conformance::ConformanceReport;
+use optinf_framework::conformance::plugin::{KindSample, check_kinds};
 use optinf_framework::error::{Error, Result};
-use optinf_framework::plugin::testing::{KindSample, check_kinds};
 use optinf_framework::plugin::{LoadedPlugin, load_plugin};
 use optinf_framework::registry::{Registry, WeighterContext};
 use optinf_framework::rng::seeded;

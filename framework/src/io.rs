@@ -106,7 +106,7 @@ pub struct FieldError {
 }
 
 impl FieldError {
-    /// `"<place>: field `<path>`: <message>"`, or `"<place>: <message>"` for the document itself.
+    /// `place: field `path`: message`, or `place: message` for the document itself.
     pub fn at(&self, place: &str) -> String {
         match &self.path {
             Some(p) => format!("{place}: field `{p}`: {}", self.message),
@@ -114,7 +114,7 @@ impl FieldError {
         }
     }
 
-    /// `"field `<path>`: <message>"`, or the message alone for the document itself.
+    /// `field `path`: message`, or the message alone for the document itself.
     pub fn message_with_field(&self) -> String {
         match &self.path {
             Some(p) => format!("field `{p}`: {}", self.message),

@@ -3,14 +3,14 @@
 //!
 //! A kind's crate defines one settings struct per kind (`Serialize`, `Deserialize`, `JsonSchema`,
 //! `#[serde(deny_unknown_fields)]`), implements [`KindSettings`] for it and registers the kind
-//! with a typed registrar method ([`Registrar::typed_activation`](crate::registry::Registrar)
-//! and its siblings). One struct then serves three readers:
+//! with a typed registrar method (`registry::Registrar::typed_activation` and its siblings).
+//! One struct then serves three readers:
 //! * the registry parses a spec object into it and [`check`](KindSettings::check)s it before the
 //!   factory runs (invalid settings fail before any work starts, naming the field);
 //! * `optinf schema` publishes its JSON Schema, so that editors check and complete spec files;
-//! * a Rust user builds a spec from it with the typed builder
-//!   ([`ModelSpec::builder`](crate::spec::ModelSpec::builder)), which serialises to the JSON the
-//!   command line reads: JSON stays the interchange format, and Rust code gets types.
+//! * a Rust user builds a spec from it with the typed builder (`spec::ModelSpec::builder`),
+//!   which serialises to the JSON the command line reads: JSON stays the interchange format,
+//!   and Rust code gets types.
 //!
 //! ```
 //! use optinf_framework::settings::{family, KindSettings, KindSettingsExt};

@@ -40,14 +40,12 @@ impl RunObserver for Progress {
     }
 
     fn finished(&self, id: &str, outcome: Result<&JobRecord, &Error>) {
-        match outcome {
-            Ok(record) => {
-                for w in record.warnings() {
-                    self.bar.suspend(|| eprintln!("warning (job {id}): {w}"));
-                }
+        // A failed job is not printed here: the run's error names every failed job, on one
+        // line at the end.
+        if let Ok(record) = outcome {
+            for w in record.warnings() {
+                self.bar.suspend(|| eprintln!("warning (job {id}): {w}"));
             }
-            // The run's error names every failed job, on one line at the end.
-            Err(_) => {}
         }
         self.bar.inc(1);
     }

@@ -12,6 +12,7 @@
 pub mod component;
 pub mod environment;
 pub(crate) mod guard;
+pub mod plugin;
 pub mod report;
 pub mod stats;
 pub mod weighter;

@@ -117,7 +117,7 @@ impl<O: EmObserver> EmObserver for Every<O> {
     }
 
     fn observe_iteration(&mut self, report: &IterationReport) -> Result<()> {
-        if self.n > 0 && report.iteration % self.n == 0 {
+        if self.n > 0 && report.iteration.is_multiple_of(self.n) {
             self.inner.observe_iteration(report)
         } else {
             Ok(())

@@ -25,8 +25,6 @@ pub mod declare;
 pub mod guest;
 #[cfg(feature = "host")]
 pub mod host;
-#[cfg(feature = "conformance")]
-pub mod testing;
 mod wire;
 
 pub use crate::error::PluginError;

@@ -4,7 +4,7 @@
 
 #[test]
 fn every_declared_kind_conforms() {
-    let reports = optinf_framework::plugin::testing::check_declaration(
+    let reports = optinf_framework::conformance::plugin::check_declaration(
         &optinf_plugin_mountain_car::declare(),
     )
     .expect("the sample specs parse");

@@ -5,7 +5,7 @@
 //! ```ignore
 //! #[test]
 //! fn every_kind_conforms() {
-//!     for report in optinf_framework::plugin::testing::check_declaration(&my_plugin::declare()).unwrap() {
+//!     for report in optinf_framework::conformance::plugin::check_declaration(&my_plugin::declare()).unwrap() {
 //!         report.assert_passed();
 //!     }
 //! }
@@ -28,8 +28,8 @@ use crate::rng::seeded;
 use crate::space::Space;
 use crate::weighter::ModelView;
 
-use super::abi::family;
-use super::declare::PluginDeclaration;
+use crate::plugin::abi::family;
+use crate::plugin::declare::PluginDeclaration;
 
 /// One kind to check: its family number, its (namespaced) kind, and its sample.
 #[derive(Debug, Clone, PartialEq)]
