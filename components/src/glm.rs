@@ -76,14 +76,13 @@ impl Default for SolverSettings {
 impl SolverSettings {
     /// Checks the settings; errors name `place` and `kind`.
     pub fn validate(&self, place: &str, kind: &str) -> Result<()> {
-        let bad = |message: String| -> Error {
-            SpecError::InvalidParams {
-                place: place.to_string(),
-                kind: kind.to_string(),
-                message,
-            }
-            .into()
-        };
+        Ok(self.check(place, kind)?)
+    }
+
+    /// The checks of [`SolverSettings::validate`], as a spec error: `l2` and `tolerance` finite
+    /// and ≥ 0.
+    pub(crate) fn check(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        let bad = |message: String| crate::kind_settings::invalid(place, kind, message);
         if !(self.l2.is_finite() && self.l2 >= 0.0) {
             return Err(bad(format!("`l2` {} must be a finite number ≥ 0", self.l2)));
         }

@@ -63,114 +63,104 @@ macro_rules! parametric_from_field {
 pub mod activation;
 pub mod features;
 pub mod glm;
+mod kind_settings;
 mod logit;
 pub mod sub_policy;
 mod table;
 pub mod termination;
 mod util;
 
-pub use util::MAX_PARAMETERS;
+pub use util::{MAX_PARAMETERS, ScaleSpec};
 
 use optinf_framework::registry::{Origin, Registry};
 
-pub use activation::softmax::SoftmaxActivation;
-pub use activation::tabular::TabularActivation;
-pub use features::bias::BiasFeatures;
-pub use features::concat::ConcatFeatures;
-pub use features::fourier::FourierFeatures;
-pub use features::periodic::PeriodicFeatures;
-pub use features::polynomial::PolynomialFeatures;
-pub use features::tabular::TabularFeatures;
-pub use sub_policy::categorical::CategoricalSubPolicy;
-pub use sub_policy::linear_gaussian::{CovarianceKind, LinearGaussian};
-pub use sub_policy::softmax::SoftmaxSubPolicy;
-pub use sub_policy::tabular::TabularSubPolicy;
-pub use termination::constant::FixedTermination;
-pub use termination::logistic::LogisticTermination;
-pub use termination::tabular::TabularTermination;
+pub use activation::softmax::{SoftmaxActivation, SoftmaxActivationSettings};
+pub use activation::tabular::{TabularActivation, TabularActivationSettings};
+pub use features::bias::{BiasFeatures, BiasSettings};
+pub use features::concat::{ConcatFeatures, ConcatSettings};
+pub use features::fourier::{FourierFeatures, FourierSettings};
+pub use features::periodic::{PeriodicFeatures, PeriodicSettings};
+pub use features::polynomial::{PolynomialFeatures, PolynomialSettings};
+pub use features::tabular::{TabularFeatures, TabularFeaturesSettings};
+pub use sub_policy::categorical::{CategoricalSettings, CategoricalSubPolicy};
+pub use sub_policy::linear_gaussian::{CovarianceKind, LinearGaussian, LinearGaussianSettings};
+pub use sub_policy::softmax::{SoftmaxSubPolicy, SoftmaxSubPolicySettings};
+pub use sub_policy::tabular::{TabularSubPolicy, TabularSubPolicySettings};
+pub use termination::constant::{
+    AlwaysTerminationSettings, ConstantTerminationSettings, FixedTermination,
+};
+pub use termination::logistic::{LogisticTermination, LogisticTerminationSettings};
+pub use termination::tabular::{TabularTermination, TabularTerminationSettings};
 
-/// Registers this crate's kinds.
+/// Registers this crate's kinds, each with its settings struct (the registry parses and checks
+/// a spec object into it before the factory runs, and publishes its JSON Schema).
 pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
     let mut r = registry.registrar(Origin::built_in("optinf-components"));
-    r.feature_map(
-        "tabular",
+    r.typed_feature_map(
         "one-hot encoding of a Discrete state",
-        TabularFeatures::build,
+        TabularFeatures::boxed,
     )?;
-    r.feature_map(
-        "polynomial",
+    r.typed_feature_map(
         "all monomials of degree ≤ n of the inputs scaled to [-1, 1] (degree 2: squared expansion)",
-        PolynomialFeatures::build,
+        PolynomialFeatures::boxed,
     )?;
-    r.feature_map(
-        "fourier",
+    r.typed_feature_map(
         "full Fourier basis of order n on inputs scaled to [0, 1] (Konidaris et al. 2011)",
-        FourierFeatures::build,
+        FourierFeatures::boxed,
     )?;
-    r.feature_map(
-        "periodic",
+    r.typed_feature_map(
         "chosen angle dimensions as (sin, cos), the others passed through",
-        PeriodicFeatures::build,
+        PeriodicFeatures::boxed,
     )?;
-    r.feature_map(
-        "bias",
+    r.typed_feature_map(
         "the input with a constant 1 column appended",
-        BiasFeatures::build,
+        BiasFeatures::boxed,
     )?;
-    r.feature_map(
-        "concat",
+    r.typed_feature_map(
         "identity: names the concatenation of a list of input nodes",
-        ConcatFeatures::build,
+        ConcatFeatures::boxed,
     )?;
-    r.activation(
-        "tabular",
+    r.typed_activation(
         "a categorical over options for each discrete state",
-        TabularActivation::build,
+        TabularActivation::boxed,
     )?;
-    r.activation(
-        "softmax",
+    r.typed_activation(
         "multinomial logistic regression over features (Newton/IRLS, L2)",
-        SoftmaxActivation::build,
+        SoftmaxActivation::boxed,
     )?;
-    r.termination(
-        "tabular",
+    r.typed_termination(
         "a Bernoulli termination probability for each discrete state",
-        TabularTermination::build,
+        TabularTermination::boxed,
     )?;
-    r.termination(
-        "logistic",
+    r.typed_termination(
         "logistic regression over features (Newton/IRLS, L2, init_prob)",
-        LogisticTermination::build,
+        LogisticTermination::boxed,
     )?;
-    r.termination(
-        "always",
+    r.typed_termination(
         "terminate at every step (terminations disabled)",
-        FixedTermination::build_always,
+        |s: AlwaysTerminationSettings, ctx| Ok(Box::new(FixedTermination::from_always(s, ctx)?)),
     )?;
-    r.termination(
-        "constant",
+    r.typed_termination(
         "a fixed termination probability p",
-        FixedTermination::build_constant,
+        |s: ConstantTerminationSettings, ctx| {
+            Ok(Box::new(FixedTermination::from_constant(s, ctx)?))
+        },
     )?;
-    r.sub_policy(
-        "categorical",
+    r.typed_sub_policy(
         "a state-independent categorical over discrete actions",
-        CategoricalSubPolicy::build,
+        CategoricalSubPolicy::boxed,
     )?;
-    r.sub_policy(
-        "softmax",
+    r.typed_sub_policy(
         "a categorical over discrete actions with logits linear in the features",
-        SoftmaxSubPolicy::build,
+        SoftmaxSubPolicy::boxed,
     )?;
-    r.sub_policy(
-        "tabular",
+    r.typed_sub_policy(
         "a categorical over discrete actions for each discrete state (the flat tabular policy)",
-        TabularSubPolicy::build,
+        TabularSubPolicy::boxed,
     )?;
-    r.sub_policy(
-        "linear_gaussian",
+    r.typed_sub_policy(
         "a Gaussian over Box actions with mean W φ(s) and a full or diagonal covariance",
-        LinearGaussian::build,
+        LinearGaussian::boxed,
     )?;
     Ok(())
 }

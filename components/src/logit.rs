@@ -10,26 +10,78 @@ use nalgebra::DMatrix;
 use optinf_framework::component::{ComponentContext, FitReport};
 use optinf_framework::error::{Result, SpecError};
 use rand::Rng;
-use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::glm::{
-    Multinomial, SolverSettings, default_l2, default_max_iterations, default_tolerance,
-};
+use crate::glm::{Multinomial, SolverSettings};
 
-/// The spec fields of a softmax kind.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct LogitSettings {
-    #[serde(default = "default_l2")]
-    l2: f64,
-    #[serde(default = "default_max_iterations")]
-    max_iterations: usize,
-    #[serde(default = "default_tolerance")]
-    tolerance: f64,
-    #[serde(default)]
-    weights: Option<Vec<Vec<f64>>>,
+/// Defines the public settings struct of a softmax kind (`$name`, registered as `$kind` in the
+/// family `$family`), whose saved `weights` are one row per class but the last: `$rows`
+/// describes them. The two softmax kinds share the fields, each with its own Rust type.
+macro_rules! logit_settings {
+    ($(#[$doc:meta])* $name:ident, $family:ident, $kind:literal, $rows:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            /// The L2 strength λ of the Newton/IRLS fit, in samples (it weighs as much as λ
+            /// observations): a finite number ≥ 0. Default 0.01.
+            #[serde(default = "crate::glm::default_l2")]
+            pub l2: f64,
+            /// The most Newton steps per fit, an integer ≥ 0. Default 100.
+            #[serde(default = "crate::glm::default_max_iterations")]
+            pub max_iterations: usize,
+            /// The fit stops when the Newton decrement is at most `tolerance · max(1, mass)`,
+            /// the mass being the total sample weight: a finite number ≥ 0. Default 1e-12.
+            #[serde(default = "crate::glm::default_tolerance")]
+            pub tolerance: f64,
+            #[doc = concat!("The saved weights, ", $rows, " Optional: unfitted, all weights are 0 (uniform).")]
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub weights: Option<Vec<Vec<f64>>>,
+        }
+
+        impl Default for $name {
+            fn default() -> Self {
+                let solver = crate::glm::SolverSettings::default();
+                $name {
+                    l2: solver.l2,
+                    max_iterations: solver.max_iterations,
+                    tolerance: solver.tolerance,
+                    weights: None,
+                }
+            }
+        }
+
+        impl $name {
+            /// The default settings with the L2 strength λ = `l2` samples.
+            pub fn l2(l2: f64) -> Self {
+                $name { l2, ..Self::default() }
+            }
+
+            /// The solver settings (`l2`, `max_iterations`, `tolerance`).
+            pub fn solver(&self) -> crate::glm::SolverSettings {
+                crate::glm::SolverSettings {
+                    l2: self.l2,
+                    max_iterations: self.max_iterations,
+                    tolerance: self.tolerance,
+                }
+            }
+        }
+
+        impl crate::kind_settings::CheckAs for $name {
+            fn check_as(
+                &self,
+                place: &str,
+                kind: &str,
+            ) -> Result<(), optinf_framework::error::SpecError> {
+                self.solver().check(place, kind)
+            }
+        }
+
+        crate::kind_settings::kind_settings!($name, $family, $kind);
+    };
 }
+
+pub(crate) use logit_settings;
 
 /// What a softmax kind's classes are, for its spec errors: `"option"` counted by `"K"`, or
 /// `"action"` counted by `"m"`.
@@ -56,22 +108,17 @@ impl Logit {
         }
     }
 
-    /// The logit over `classes` on the width of the context's input node that a spec's settings
-    /// describe: the solver settings, the size limit and saved `weights` are checked (spec errors
-    /// naming `ctx.place` and `kind`).
+    /// The logit over `classes` on the width of the context's input node with the solver
+    /// settings and saved `weights` of a spec, whose settings the caller has checked: the size
+    /// limit and the weights are checked here (spec errors naming `ctx.place` and `kind`).
     pub(crate) fn from_settings(
-        settings: LogitSettings,
+        solver: SolverSettings,
+        weights: Option<Vec<Vec<f64>>>,
         ctx: &ComponentContext,
         kind: &str,
         classes: usize,
         names: ClassNames,
     ) -> Result<Self> {
-        let solver = SolverSettings {
-            l2: settings.l2,
-            max_iterations: settings.max_iterations,
-            tolerance: settings.tolerance,
-        };
-        solver.validate(&ctx.place, kind)?;
         let d = ctx.input_space.dim();
         let ClassNames { singular, count } = names;
         crate::util::check_size(
@@ -82,7 +129,7 @@ impl Logit {
             d,
         )?;
         let mut logit = Logit::uniform(classes, d, solver);
-        if let Some(rows) = settings.weights {
+        if let Some(rows) = weights {
             logit.model = Multinomial::from_rows(classes, d, &rows)
                 .filter(|m| m.weights().iter().all(|v| v.is_finite()))
                 .ok_or_else(|| SpecError::InvalidParams {

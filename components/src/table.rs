@@ -14,24 +14,67 @@ use optinf_framework::component::{ComponentContext, FitReport};
 use optinf_framework::error::Result;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
-use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_size, check_table, ln, set_table, state_indices};
+use crate::util::{check_size, check_table, ln, set_table, state_indices};
 
-/// The spec fields of a per-state table.
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-pub(crate) struct TableSettings {
-    #[serde(default = "default_pseudo_count")]
-    pseudo_count: f64,
-    #[serde(default)]
-    probs: Option<Vec<Vec<f64>>>,
-}
-
-fn default_pseudo_count() -> f64 {
+/// The default pseudo-count c: 0.01 samples.
+pub(crate) fn default_pseudo_count() -> f64 {
     0.01
 }
+
+/// Defines the public settings struct of a per-state table kind (`$name`, registered as `$kind`
+/// in the family `$family`), whose saved `probs` are described by `$rows`. The two tabular
+/// kinds share the fields, each with its own Rust type.
+macro_rules! table_settings {
+    ($(#[$doc:meta])* $name:ident, $family:ident, $kind:literal, $rows:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            /// The pseudo-count c added to every weighted count of the closed-form fit, in
+            /// samples: a finite number ≥ 0. Default 0.01.
+            #[serde(default = "crate::table::default_pseudo_count")]
+            pub pseudo_count: f64,
+            #[doc = concat!("The saved probabilities, ", $rows, " Optional: unfitted, every row is uniform.")]
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub probs: Option<Vec<Vec<f64>>>,
+        }
+
+        impl Default for $name {
+            fn default() -> Self {
+                $name {
+                    pseudo_count: crate::table::default_pseudo_count(),
+                    probs: None,
+                }
+            }
+        }
+
+        impl $name {
+            /// The default settings with the pseudo-count c = `pseudo_count` samples.
+            pub fn pseudo_count(pseudo_count: f64) -> Self {
+                $name {
+                    pseudo_count,
+                    probs: None,
+                }
+            }
+        }
+
+        impl crate::kind_settings::CheckAs for $name {
+            fn check_as(
+                &self,
+                place: &str,
+                kind: &str,
+            ) -> Result<(), optinf_framework::error::SpecError> {
+                crate::kind_settings::check_pseudo_count(place, kind, self.pseudo_count)
+            }
+        }
+
+        crate::kind_settings::kind_settings!($name, $family, $kind);
+    };
+}
+
+pub(crate) use table_settings;
 
 /// One categorical distribution over `outcomes` per discrete state, with its pseudo-count.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,11 +92,13 @@ impl StateTable {
         }
     }
 
-    /// The table of `states × outcomes` that a spec's settings describe: the size limit, the
-    /// pseudo-count and a saved `probs` table are checked (spec errors naming `ctx.place` and
-    /// `kind`); `what` names the table's shape in the size error, e.g. `"states × options"`.
+    /// The table of `states × outcomes` with the pseudo-count and saved `probs` of a spec, whose
+    /// settings the caller has checked: the size limit and the saved table are checked here
+    /// (spec errors naming `ctx.place` and `kind`); `what` names the table's shape in the size
+    /// error, e.g. `"states × options"`.
     pub(crate) fn from_settings(
-        settings: TableSettings,
+        pseudo_count: f64,
+        probs: Option<Vec<Vec<f64>>>,
         ctx: &ComponentContext,
         kind: &str,
         what: &str,
@@ -61,9 +106,8 @@ impl StateTable {
         outcomes: usize,
     ) -> Result<Self> {
         check_size(&ctx.place, kind, what, states, outcomes)?;
-        check_pseudo_count(&ctx.place, kind, settings.pseudo_count)?;
-        let mut table = StateTable::uniform(states, outcomes, settings.pseudo_count);
-        if let Some(p) = settings.probs {
+        let mut table = StateTable::uniform(states, outcomes, pseudo_count);
+        if let Some(p) = probs {
             check_table(&ctx.place, kind, &p, states, outcomes)?;
             table.probs = p;
         }

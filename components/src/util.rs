@@ -113,20 +113,6 @@ pub fn check_table(
     Ok(())
 }
 
-/// Checks a pseudo-count setting.
-pub fn check_pseudo_count(place: &str, kind: &str, c: f64) -> Result<()> {
-    if c.is_finite() && c >= 0.0 {
-        Ok(())
-    } else {
-        Err(SpecError::InvalidParams {
-            place: place.to_string(),
-            kind: kind.to_string(),
-            message: format!("`pseudo_count` {c} must be a finite number ≥ 0"),
-        }
-        .into())
-    }
-}
-
 /// The natural log, with log 0 = −∞.
 pub fn ln(p: f64) -> f64 {
     if p > 0.0 { p.ln() } else { f64::NEG_INFINITY }
@@ -158,13 +144,39 @@ pub fn set_table(place: &str, table: &mut [Vec<f64>], parameters: &[f64]) -> Res
 
 /// A `"scale": {"low": [...], "high": [...]}` field: the box a feature map scales its inputs by,
 /// in place of the input space's bounds.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScaleSpec {
-    /// Lower bound of every input dimension.
+    /// The lower bound of every input dimension, in the input's units: one finite number per
+    /// dimension of the input node, each below its `high`.
     pub low: Vec<f64>,
-    /// Upper bound of every input dimension.
+    /// The upper bound of every input dimension, in the input's units: one finite number per
+    /// dimension of the input node, each above its `low`.
     pub high: Vec<f64>,
+}
+
+impl ScaleSpec {
+    /// The box `[low, high]`, one interval per input dimension.
+    pub fn new(low: Vec<f64>, high: Vec<f64>) -> Self {
+        ScaleSpec { low, high }
+    }
+
+    /// Every dimension is a finite interval with low < high (the number of dimensions is
+    /// checked against the input node when the feature map is built).
+    pub(crate) fn check(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        for (j, (l, h)) in self.low.iter().zip(&self.high).enumerate() {
+            if !(l.is_finite() && h.is_finite() && l < h) {
+                return Err(crate::kind_settings::invalid(
+                    place,
+                    kind,
+                    format!(
+                        "`scale` dimension {j}: [{l}, {h}] must be a finite interval with low < high"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The finite `(low, high)` of every input dimension that a scaling feature map uses: the
@@ -194,16 +206,8 @@ pub fn scaling_bounds(
                     ctx.input_node
                 )));
             }
-            let mut out = Vec::with_capacity(d);
-            for (j, (l, h)) in s.low.iter().zip(&s.high).enumerate() {
-                if !(l.is_finite() && h.is_finite() && l < h) {
-                    return Err(invalid(format!(
-                        "`scale` dimension {j}: [{l}, {h}] must be a finite interval with low < high"
-                    )));
-                }
-                out.push((*l, *h));
-            }
-            Ok(out)
+            s.check(&ctx.place, kind)?;
+            Ok(s.low.iter().copied().zip(s.high.iter().copied()).collect())
         }
         None => {
             let mut out = Vec::with_capacity(d);

@@ -24,14 +24,23 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{Activation, ComponentContext, FitReport, SampleWeights};
 use optinf_framework::error::Result;
-use optinf_framework::registry::Params;
 use rand::Rng;
 
 use crate::glm::{Multinomial, SolverSettings, check_targets};
-use crate::logit::{ClassNames, Logit, LogitSettings};
+use crate::kind_settings::CheckAs;
+use crate::logit::{ClassNames, Logit};
 use crate::util::check_input;
 
 const PLACE: &str = "softmax activation";
+
+crate::logit::logit_settings!(
+    /// The settings of a `softmax` activation: `{"type": "softmax", "features": node, ...}`.
+    /// Give it features with a constant column (e.g. `polynomial`, or a `bias` node).
+    SoftmaxActivationSettings,
+    Activation,
+    "softmax",
+    "K − 1 rows (options 0 .. K − 2; the last option is the reference) of d numbers, d the width of the feature node, as a fitted model saves them."
+);
 
 /// A multinomial-logit activation policy.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,17 +66,28 @@ impl SoftmaxActivation {
         &self.logit.solver
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
-        let s: LogitSettings = params.parse()?;
+    fn from_settings_as(
+        settings: SoftmaxActivationSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        settings.check_as(&ctx.place, kind)?;
         let names = ClassNames {
             singular: "option",
             count: "K",
         };
-        let logit = Logit::from_settings(s, ctx, params.kind(), ctx.options, names)?;
-        Ok(Box::new(SoftmaxActivation { logit }))
+        let solver = settings.solver();
+        let logit = Logit::from_settings(solver, settings.weights, ctx, kind, ctx.options, names)?;
+        Ok(SoftmaxActivation { logit })
     }
 }
+
+crate::kind_settings::factories!(
+    SoftmaxActivation,
+    SoftmaxActivationSettings,
+    ComponentContext,
+    Activation
+);
 
 parametric_from_field!(SoftmaxActivation, "softmax", logit, PLACE);
 

@@ -8,13 +8,22 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{Activation, ComponentContext, FitReport, SampleWeights};
 use optinf_framework::error::{Error, Result};
-use optinf_framework::registry::Params;
 use rand::Rng;
 
-use crate::table::{StateTable, TableSettings};
+use crate::kind_settings::CheckAs;
+use crate::table::StateTable;
 use crate::util::discrete_input;
 
 const PLACE: &str = "tabular activation";
+
+crate::table::table_settings!(
+    /// The settings of a `tabular` activation on a `Discrete(n)` state:
+    /// `{"type": "tabular", "features": node, ...}`.
+    TabularActivationSettings,
+    Activation,
+    "tabular",
+    "n rows (one per state) of K probabilities (one per option) summing to 1, as a fitted model saves them."
+);
 
 /// A per-state categorical activation policy.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,15 +44,32 @@ impl TabularActivation {
         self.table.probs()
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Activation>> {
-        let s: TableSettings = params.parse()?;
+    fn from_settings_as(
+        settings: TabularActivationSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        settings.check_as(&ctx.place, kind)?;
         let n = discrete_input(ctx, "tabular activation")?;
-        let table =
-            StateTable::from_settings(s, ctx, params.kind(), "states × options", n, ctx.options)?;
-        Ok(Box::new(TabularActivation { table }))
+        let table = StateTable::from_settings(
+            settings.pseudo_count,
+            settings.probs,
+            ctx,
+            kind,
+            "states × options",
+            n,
+            ctx.options,
+        )?;
+        Ok(TabularActivation { table })
     }
 }
+
+crate::kind_settings::factories!(
+    TabularActivation,
+    TabularActivationSettings,
+    ComponentContext,
+    Activation
+);
 
 parametric_from_field!(TabularActivation, "tabular", table, PLACE);
 

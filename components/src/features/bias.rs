@@ -8,9 +8,7 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::Result;
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
-use serde::Deserialize;
 use serde_json::{Value, json};
 
 use crate::util::{check_input, space_bounds};
@@ -23,26 +21,34 @@ pub struct BiasFeatures {
     output_space: Space,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Settings {}
+crate::kind_settings::empty_settings!(
+    /// The settings of a `bias` feature node, which has no fields:
+    /// `{"type": "bias", "input": node}`.
+    BiasSettings,
+    FeatureMap,
+    "bias"
+);
 
 impl BiasFeatures {
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
-        let _: Settings = params.parse()?;
+    fn from_settings_as(
+        _settings: BiasSettings,
+        ctx: &FeatureContext,
+        _kind: &str,
+    ) -> Result<Self> {
         let mut bounds = space_bounds(&ctx.input_space);
         bounds.push((1.0, 1.0));
-        Ok(Box::new(BiasFeatures {
+        Ok(BiasFeatures {
             place: format!("{} (bias features)", ctx.place),
             input_dim: ctx.input_space.dim(),
             output_space: Space::boxed(
                 bounds.iter().map(|b| b.0).collect(),
                 bounds.iter().map(|b| b.1).collect(),
             ),
-        }))
+        })
     }
 }
+
+crate::kind_settings::factories!(BiasFeatures, BiasSettings, FeatureContext, FeatureMap);
 
 impl FeatureMap for BiasFeatures {
     fn kind(&self) -> &str {

@@ -9,9 +9,7 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::Result;
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
-use serde::Deserialize;
 use serde_json::{Value, json};
 
 use crate::util::check_input;
@@ -23,20 +21,28 @@ pub struct ConcatFeatures {
     space: Space,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Settings {}
+crate::kind_settings::empty_settings!(
+    /// The settings of a `concat` feature node, which has no fields:
+    /// `{"type": "concat", "input": ["a", "b"]}`.
+    ConcatSettings,
+    FeatureMap,
+    "concat"
+);
 
 impl ConcatFeatures {
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
-        let _: Settings = params.parse()?;
-        Ok(Box::new(ConcatFeatures {
+    fn from_settings_as(
+        _settings: ConcatSettings,
+        ctx: &FeatureContext,
+        _kind: &str,
+    ) -> Result<Self> {
+        Ok(ConcatFeatures {
             place: format!("{} (concat features)", ctx.place),
             space: ctx.input_space.clone(),
-        }))
+        })
     }
 }
+
+crate::kind_settings::factories!(ConcatFeatures, ConcatSettings, FeatureContext, FeatureMap);
 
 impl FeatureMap for ConcatFeatures {
     fn kind(&self) -> &str {

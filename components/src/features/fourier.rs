@@ -24,11 +24,12 @@ use std::f64::consts::PI;
 use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::{Result, SpecError};
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use crate::kind_settings::{CheckAs, invalid};
 use crate::util::{ScaleSpec, check_input, scaling_bounds};
 
 /// The most features a Fourier node may have.
@@ -47,18 +48,41 @@ pub struct FourierFeatures {
     count: usize,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `fourier` feature node:
+/// `{"type": "fourier", "input": node, "order": n, ...}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
-    order: usize,
-    #[serde(default)]
-    scale: Option<ScaleSpec>,
+pub struct FourierSettings {
+    /// The order n of the basis, an integer ≥ 0 (the paper's value features: 5). Required. The
+    /// node has (n + 1)^d features (d inputs), at most 100 000.
+    pub order: usize,
+    /// The box the inputs are scaled from (to [0, 1], then clipped), one interval per input
+    /// dimension. Optional: by default the input space's bounds, which must then be finite.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<ScaleSpec>,
 }
 
+impl FourierSettings {
+    /// The full basis of order `order` on inputs scaled by the input space's bounds.
+    pub fn order(order: usize) -> Self {
+        FourierSettings { order, scale: None }
+    }
+}
+
+impl CheckAs for FourierSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        match &self.scale {
+            Some(scale) => scale.check(place, kind),
+            None => Ok(()),
+        }
+    }
+}
+
+crate::kind_settings::kind_settings!(FourierSettings, FeatureMap, "fourier");
+
 impl FourierFeatures {
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
-        let s: Settings = params.parse()?;
+    fn from_settings_as(s: FourierSettings, ctx: &FeatureContext, kind: &str) -> Result<Self> {
+        s.check_as(&ctx.place, kind)?;
         let d = ctx.input_space.dim();
         let count = s.order.checked_add(1).and_then(|radix| {
             (0..d).try_fold(1usize, |c, _| {
@@ -66,17 +90,17 @@ impl FourierFeatures {
             })
         });
         let Some(count) = count else {
-            return Err(SpecError::InvalidParams {
-                place: ctx.place.clone(),
-                kind: params.kind().to_string(),
-                message: format!(
+            return Err(invalid(
+                &ctx.place,
+                kind,
+                format!(
                     "order {} on {d} inputs gives (n + 1)^d > {MAX_FEATURES} features; lower the order or the number of inputs",
                     s.order
                 ),
-            }
+            )
             .into());
         };
-        let bounds = scaling_bounds(ctx, params.kind(), s.scale.as_ref())?;
+        let bounds = scaling_bounds(ctx, kind, s.scale.as_ref())?;
         let radix = s.order + 1;
         let mut coefficients = vec![0.0; count * d];
         for i in 0..count {
@@ -86,7 +110,7 @@ impl FourierFeatures {
                 rest /= radix;
             }
         }
-        Ok(Box::new(FourierFeatures {
+        Ok(FourierFeatures {
             place: format!("{} (fourier features)", ctx.place),
             order: s.order,
             scale: s.scale,
@@ -94,7 +118,7 @@ impl FourierFeatures {
             width: bounds.iter().map(|b| b.1 - b.0).collect(),
             coefficients,
             count,
-        }))
+        })
     }
 
     /// The coefficient vector of feature `i`.
@@ -103,6 +127,8 @@ impl FourierFeatures {
         &self.coefficients[i * d..(i + 1) * d]
     }
 }
+
+crate::kind_settings::factories!(FourierFeatures, FourierSettings, FeatureContext, FeatureMap);
 
 impl FeatureMap for FourierFeatures {
     fn kind(&self) -> &str {

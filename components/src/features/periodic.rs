@@ -13,11 +13,12 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::{Result, SpecError};
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use crate::kind_settings::{CheckAs, invalid};
 use crate::util::{check_input, space_bounds};
 
 /// Sine and cosine of chosen angle dimensions.
@@ -29,40 +30,63 @@ pub struct PeriodicFeatures {
     output_space: Space,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `periodic` feature node:
+/// `{"type": "periodic", "input": node, "dims": [0]}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
-    dims: Vec<usize>,
+pub struct PeriodicSettings {
+    /// The angle dimensions of the input (0-based column indices, angles in radians), each
+    /// replaced by its (sin, cos): non-empty, distinct, each below the input width. Required.
+    pub dims: Vec<usize>,
 }
 
-impl PeriodicFeatures {
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
-        let s: Settings = params.parse()?;
-        let d = ctx.input_space.dim();
-        let bad = |message: String| -> optinf_framework::Error {
-            SpecError::InvalidParams {
-                place: ctx.place.clone(),
-                kind: params.kind().to_string(),
-                message,
-            }
-            .into()
-        };
-        if s.dims.is_empty() {
-            return Err(bad(
+impl PeriodicSettings {
+    /// The angle dimensions `dims`.
+    pub fn dims(dims: &[usize]) -> Self {
+        PeriodicSettings {
+            dims: dims.to_vec(),
+        }
+    }
+}
+
+impl CheckAs for PeriodicSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        if self.dims.is_empty() {
+            return Err(invalid(
+                place,
+                kind,
                 "`dims` is empty; list the angle dimensions (with no angle use `concat`)".into(),
             ));
         }
+        match (1..self.dims.len()).find(|&i| self.dims[..i].contains(&self.dims[i])) {
+            Some(i) => Err(invalid(
+                place,
+                kind,
+                format!("`dims` lists {} twice", self.dims[i]),
+            )),
+            None => Ok(()),
+        }
+    }
+}
+
+crate::kind_settings::kind_settings!(PeriodicSettings, FeatureMap, "periodic");
+
+impl PeriodicFeatures {
+    fn from_settings_as(s: PeriodicSettings, ctx: &FeatureContext, kind: &str) -> Result<Self> {
+        s.check_as(&ctx.place, kind)?;
+        let d = ctx.input_space.dim();
         let mut angle = vec![false; d];
         for &j in &s.dims {
             if j >= d {
-                return Err(bad(format!(
-                    "`dims` lists {j}, but node `{}` has width {d} (dimensions 0..{d})",
-                    ctx.input_node
-                )));
-            }
-            if angle[j] {
-                return Err(bad(format!("`dims` lists {j} twice")));
+                return Err(invalid(
+                    &ctx.place,
+                    kind,
+                    format!(
+                        "`dims` lists {j}, but node `{}` has width {d} (dimensions 0..{d})",
+                        ctx.input_node
+                    ),
+                )
+                .into());
             }
             angle[j] = true;
         }
@@ -77,14 +101,21 @@ impl PeriodicFeatures {
                 high.push(h);
             }
         }
-        Ok(Box::new(PeriodicFeatures {
+        Ok(PeriodicFeatures {
             place: format!("{} (periodic features)", ctx.place),
             dims: s.dims,
             angle,
             output_space: Space::boxed(low, high),
-        }))
+        })
     }
 }
+
+crate::kind_settings::factories!(
+    PeriodicFeatures,
+    PeriodicSettings,
+    FeatureContext,
+    FeatureMap
+);
 
 impl FeatureMap for PeriodicFeatures {
     fn kind(&self) -> &str {

@@ -31,11 +31,12 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::{Result, SpecError};
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use crate::kind_settings::{CheckAs, invalid};
 use crate::util::{ScaleSpec, check_input, scaling_bounds, space_bounds};
 
 /// The most features a polynomial node may have.
@@ -57,21 +58,62 @@ pub struct PolynomialFeatures {
     output_space: Space,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `polynomial` feature node:
+/// `{"type": "polynomial", "input": node, "degree": n, ...}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
-    degree: usize,
+pub struct PolynomialSettings {
+    /// The largest total degree n of a monomial, an integer ≥ 0 (2: the paper's squared
+    /// expansion; 1: the inputs and a constant). Required. With cross terms the node has
+    /// C(d + n, n) features (d inputs), at most 100 000.
+    pub degree: usize,
+    /// Whether the degree-0 term, the constant 1, is the first feature. Default true.
     #[serde(default = "yes")]
-    constant: bool,
+    pub constant: bool,
+    /// Whether products of different inputs are features too; without them only the pure
+    /// powers remain (1 + n·d features). Default true.
     #[serde(default = "yes")]
-    cross_terms: bool,
-    #[serde(default)]
-    scale: Option<ScaleSpec>,
+    pub cross_terms: bool,
+    /// The box the inputs are scaled from (to [−1, 1]), one interval per input dimension.
+    /// Optional: by default the input space's bounds, which must then be finite.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<ScaleSpec>,
 }
 
 fn yes() -> bool {
     true
 }
+
+impl PolynomialSettings {
+    /// All monomials of degree ≤ `degree`, the constant and the cross terms included, on inputs
+    /// scaled by the input space's bounds.
+    pub fn degree(degree: usize) -> Self {
+        PolynomialSettings {
+            degree,
+            constant: true,
+            cross_terms: true,
+            scale: None,
+        }
+    }
+}
+
+impl CheckAs for PolynomialSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        if self.degree == 0 && !self.constant {
+            return Err(invalid(
+                place,
+                kind,
+                "degree 0 without the constant gives no features; raise `degree`".into(),
+            ));
+        }
+        match &self.scale {
+            Some(scale) => scale.check(place, kind),
+            None => Ok(()),
+        }
+    }
+}
+
+crate::kind_settings::kind_settings!(PolynomialSettings, FeatureMap, "polynomial");
 
 /// C(d + n, n), or `None` past `MAX_FEATURES`.
 fn full_count(d: usize, n: usize) -> Option<usize> {
@@ -96,15 +138,10 @@ fn interval_mul(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
 }
 
 impl PolynomialFeatures {
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
-        let s: Settings = params.parse()?;
+    fn from_settings_as(s: PolynomialSettings, ctx: &FeatureContext, kind: &str) -> Result<Self> {
+        s.check_as(&ctx.place, kind)?;
         let d = ctx.input_space.dim();
-        let bad = |message: String| SpecError::InvalidParams {
-            place: ctx.place.clone(),
-            kind: params.kind().to_string(),
-            message,
-        };
+        let bad = |message: String| invalid(&ctx.place, kind, message);
         let count = if s.cross_terms {
             full_count(d, s.degree)
         } else {
@@ -126,7 +163,7 @@ impl PolynomialFeatures {
             )
             .into());
         }
-        let bounds = scaling_bounds(ctx, params.kind(), s.scale.as_ref())?;
+        let bounds = scaling_bounds(ctx, kind, s.scale.as_ref())?;
         let centre: Vec<f64> = bounds.iter().map(|(l, h)| (l + h) / 2.0).collect();
         let half_width: Vec<f64> = bounds.iter().map(|(l, h)| (h - l) / 2.0).collect();
 
@@ -188,7 +225,7 @@ impl PolynomialFeatures {
             ranges[skip..].iter().map(|r| r.0).collect(),
             ranges[skip..].iter().map(|r| r.1).collect(),
         );
-        Ok(Box::new(PolynomialFeatures {
+        Ok(PolynomialFeatures {
             place: format!("{} (polynomial features)", ctx.place),
             degree: s.degree,
             constant: s.constant,
@@ -198,7 +235,7 @@ impl PolynomialFeatures {
             half_width,
             terms,
             output_space,
-        }))
+        })
     }
 
     /// The number of features.
@@ -206,6 +243,13 @@ impl PolynomialFeatures {
         self.terms.len() - usize::from(!self.constant)
     }
 }
+
+crate::kind_settings::factories!(
+    PolynomialFeatures,
+    PolynomialSettings,
+    FeatureContext,
+    FeatureMap
+);
 
 impl FeatureMap for PolynomialFeatures {
     fn kind(&self) -> &str {

@@ -3,9 +3,7 @@
 use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::{Result, SpecError};
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
-use serde::Deserialize;
 use serde_json::{Value, json};
 
 use crate::util::state_indices;
@@ -16,9 +14,13 @@ pub struct TabularFeatures {
     n: usize,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Settings {}
+crate::kind_settings::empty_settings!(
+    /// The settings of a `tabular` feature node (the one-hot encoding of a `Discrete(n)` input),
+    /// which has no fields: `{"type": "tabular", "input": node}`.
+    TabularFeaturesSettings,
+    FeatureMap,
+    "tabular"
+);
 
 impl TabularFeatures {
     /// One-hot features of `Discrete(n)`.
@@ -26,13 +28,15 @@ impl TabularFeatures {
         TabularFeatures { n }
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &FeatureContext) -> Result<Box<dyn FeatureMap>> {
-        let _: Settings = params.parse()?;
+    fn from_settings_as(
+        _settings: TabularFeaturesSettings,
+        ctx: &FeatureContext,
+        kind: &str,
+    ) -> Result<Self> {
         match ctx.input_space {
             Space::Discrete { n } => {
-                crate::util::check_size(&ctx.place, params.kind(), "one-hot columns", 1, n)?;
-                Ok(Box::new(TabularFeatures::new(n)))
+                crate::util::check_size(&ctx.place, kind, "one-hot columns", 1, n)?;
+                Ok(TabularFeatures::new(n))
             }
             ref other => Err(SpecError::SpaceMismatch {
                 place: ctx.place.clone(),
@@ -46,6 +50,13 @@ impl TabularFeatures {
         }
     }
 }
+
+crate::kind_settings::factories!(
+    TabularFeatures,
+    TabularFeaturesSettings,
+    FeatureContext,
+    FeatureMap
+);
 
 impl FeatureMap for TabularFeatures {
     fn kind(&self) -> &str {

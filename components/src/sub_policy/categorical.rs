@@ -13,14 +13,16 @@ use optinf_framework::component::{
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::policy::sample_index;
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use crate::util::{check_input, check_pseudo_count, check_row, check_table, ln, set_table};
+use crate::kind_settings::{CheckAs, check_pseudo_count};
+use crate::table::default_pseudo_count;
+use crate::util::{check_input, check_row, check_table, ln, set_table};
 
 const PLACE: &str = "categorical sub-policy";
 
@@ -32,18 +34,37 @@ pub struct CategoricalSubPolicy {
     pseudo_count: f64,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `categorical` sub-policy over a `Discrete(m)` action space:
+/// `{"type": "categorical", "features": node, ...}` (the features are read and ignored).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
+pub struct CategoricalSettings {
+    /// The pseudo-count c added to every weighted action count of the closed-form fit, in
+    /// samples: a finite number ≥ 0. Default 0.01.
     #[serde(default = "default_pseudo_count")]
-    pseudo_count: f64,
-    #[serde(default)]
-    probs: Option<Vec<f64>>,
+    pub pseudo_count: f64,
+    /// The saved action probabilities: m numbers ≥ 0 (one per action) summing to 1, as a fitted
+    /// model saves them. Optional: unfitted, the distribution is uniform.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probs: Option<Vec<f64>>,
 }
 
-fn default_pseudo_count() -> f64 {
-    0.01
+impl Default for CategoricalSettings {
+    fn default() -> Self {
+        CategoricalSettings {
+            pseudo_count: default_pseudo_count(),
+            probs: None,
+        }
+    }
 }
+
+impl CheckAs for CategoricalSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        check_pseudo_count(place, kind, self.pseudo_count)
+    }
+}
+
+crate::kind_settings::kind_settings!(CategoricalSettings, SubPolicy, "categorical");
 
 impl CategoricalSubPolicy {
     /// Uniform over `actions`, reading rows of width `input_dim`.
@@ -60,9 +81,12 @@ impl CategoricalSubPolicy {
         &self.probs[0]
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn SubPolicy>> {
-        let s: Settings = params.parse()?;
+    fn from_settings_as(
+        settings: CategoricalSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        settings.check_as(&ctx.place, kind)?;
         let m = match ctx.action_space {
             Space::Discrete { n } => n,
             ref other => {
@@ -76,15 +100,14 @@ impl CategoricalSubPolicy {
                 .into());
             }
         };
-        crate::util::check_size(&ctx.place, params.kind(), "actions", 1, m)?;
-        check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
-        let mut c = CategoricalSubPolicy::uniform(m, ctx.input_space.dim(), s.pseudo_count);
-        if let Some(p) = s.probs {
+        crate::util::check_size(&ctx.place, kind, "actions", 1, m)?;
+        let mut c = CategoricalSubPolicy::uniform(m, ctx.input_space.dim(), settings.pseudo_count);
+        if let Some(p) = settings.probs {
             let table = vec![p];
-            check_table(&ctx.place, params.kind(), &table, 1, m)?;
+            check_table(&ctx.place, kind, &table, 1, m)?;
             c.probs = table;
         }
-        Ok(Box::new(c))
+        Ok(c)
     }
 
     fn discrete<'a>(&self, actions: &'a Actions) -> Result<&'a [usize]> {
@@ -106,6 +129,13 @@ impl CategoricalSubPolicy {
         }
     }
 }
+
+crate::kind_settings::factories!(
+    CategoricalSubPolicy,
+    CategoricalSettings,
+    ComponentContext,
+    SubPolicy
+);
 
 impl Parametric for CategoricalSubPolicy {
     fn kind(&self) -> &str {

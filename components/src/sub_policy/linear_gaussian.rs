@@ -45,19 +45,20 @@ use optinf_framework::component::{
 };
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use crate::kind_settings::{CheckAs, invalid};
 use crate::util::{check_input, check_row};
 
 const PLACE: &str = "linear_gaussian sub-policy";
 
 /// Full or diagonal covariance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum CovarianceKind {
     /// A full d_a × d_a covariance.
@@ -85,23 +86,41 @@ pub struct LinearGaussian {
     log_norm: f64,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `linear_gaussian` sub-policy over a `Box(d_a)` action space:
+/// `{"type": "linear_gaussian", "features": node, ...}`. Give it features with a constant
+/// column (e.g. a `bias` node) for an offset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
+pub struct LinearGaussianSettings {
+    /// The covariance Σ: `"full"` (d_a × d_a) or `"diagonal"` (independent action dimensions).
+    /// Default `"full"`.
     #[serde(default)]
-    covariance: CovarianceKind,
+    pub covariance: CovarianceKind,
+    /// The ridge ρ of the weighted least-squares fit of W, in samples: a finite number ≥ 0.
+    /// Default 1e-6.
     #[serde(default = "default_ridge")]
-    ridge: f64,
+    pub ridge: f64,
+    /// The relative ridge s (the ridge of standardised features; it shrinks every gain by about
+    /// 1/(1 + s) per fit): a finite number ≥ 0. Default 0 (none).
     #[serde(default)]
-    shrinkage: f64,
+    pub shrinkage: f64,
+    /// The floor of every standard deviation of Σ, in action units: a finite number > 0.
+    /// Default 1e-3.
     #[serde(default = "default_min_std")]
-    min_std: f64,
+    pub min_std: f64,
+    /// The standard deviation of the unfitted Σ = init_std² I, in action units: finite and at
+    /// least `min_std`. Default 1.
     #[serde(default = "default_init_std")]
-    init_std: f64,
-    #[serde(default)]
-    weights: Option<Vec<Vec<f64>>>,
-    #[serde(default)]
-    cov: Option<Vec<Vec<f64>>>,
+    pub init_std: f64,
+    /// The saved mean weights W: d_a rows (one per action dimension) of d numbers, d the width
+    /// of the feature node, as a fitted model saves them. Optional: unfitted, W = 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<Vec<Vec<f64>>>,
+    /// The saved covariance Σ: d_a rows of d_a numbers, symmetric positive definite (diagonal
+    /// when `covariance` is `"diagonal"`), as a fitted model saves it. Optional: unfitted,
+    /// Σ = init_std² I.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cov: Option<Vec<Vec<f64>>>,
 }
 
 fn default_ridge() -> f64 {
@@ -113,6 +132,63 @@ fn default_min_std() -> f64 {
 fn default_init_std() -> f64 {
     1.0
 }
+
+impl Default for LinearGaussianSettings {
+    fn default() -> Self {
+        LinearGaussianSettings {
+            covariance: CovarianceKind::default(),
+            ridge: default_ridge(),
+            shrinkage: 0.0,
+            min_std: default_min_std(),
+            init_std: default_init_std(),
+            weights: None,
+            cov: None,
+        }
+    }
+}
+
+impl LinearGaussianSettings {
+    /// The default settings with a diagonal covariance.
+    pub fn diagonal() -> Self {
+        LinearGaussianSettings {
+            covariance: CovarianceKind::Diagonal,
+            ..Self::default()
+        }
+    }
+}
+
+impl CheckAs for LinearGaussianSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        let bad = |message: String| invalid(place, kind, message);
+        if !(self.ridge.is_finite() && self.ridge >= 0.0) {
+            return Err(bad(format!(
+                "`ridge` {} must be a finite number ≥ 0",
+                self.ridge
+            )));
+        }
+        if !(self.shrinkage.is_finite() && self.shrinkage >= 0.0) {
+            return Err(bad(format!(
+                "`shrinkage` {} must be a finite number ≥ 0 (0: none; 0.02 shrinks unsupported gains by about 2 % per fit)",
+                self.shrinkage
+            )));
+        }
+        if !(self.min_std.is_finite() && self.min_std > 0.0) {
+            return Err(bad(format!(
+                "`min_std` {} must be a finite number > 0",
+                self.min_std
+            )));
+        }
+        if !(self.init_std.is_finite() && self.init_std >= self.min_std) {
+            return Err(bad(format!(
+                "`init_std` {} must be finite and at least `min_std` ({})",
+                self.init_std, self.min_std
+            )));
+        }
+        Ok(())
+    }
+}
+
+crate::kind_settings::kind_settings!(LinearGaussianSettings, SubPolicy, "linear_gaussian");
 
 impl LinearGaussian {
     /// W = 0, Σ = init_std² I, for `actions` action dimensions and `dim` features.
@@ -172,9 +248,12 @@ impl LinearGaussian {
         Ok(())
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn SubPolicy>> {
-        let s: Settings = params.parse()?;
+    fn from_settings_as(
+        s: LinearGaussianSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        s.check_as(&ctx.place, kind)?;
         let da = match ctx.action_space {
             Space::Box { ref low, .. } => low.len(),
             ref other => {
@@ -188,38 +267,7 @@ impl LinearGaussian {
                 .into());
             }
         };
-        let bad = |message: String| -> Error {
-            SpecError::InvalidParams {
-                place: ctx.place.clone(),
-                kind: params.kind().to_string(),
-                message,
-            }
-            .into()
-        };
-        if !(s.ridge.is_finite() && s.ridge >= 0.0) {
-            return Err(bad(format!(
-                "`ridge` {} must be a finite number ≥ 0",
-                s.ridge
-            )));
-        }
-        if !(s.shrinkage.is_finite() && s.shrinkage >= 0.0) {
-            return Err(bad(format!(
-                "`shrinkage` {} must be a finite number ≥ 0 (0: none; 0.02 shrinks unsupported gains by about 2 % per fit)",
-                s.shrinkage
-            )));
-        }
-        if !(s.min_std.is_finite() && s.min_std > 0.0) {
-            return Err(bad(format!(
-                "`min_std` {} must be a finite number > 0",
-                s.min_std
-            )));
-        }
-        if !(s.init_std.is_finite() && s.init_std >= s.min_std) {
-            return Err(bad(format!(
-                "`init_std` {} must be finite and at least `min_std` ({})",
-                s.init_std, s.min_std
-            )));
-        }
+        let bad = |message: String| -> Error { invalid(&ctx.place, kind, message).into() };
         let d = ctx.input_space.dim();
         let mut g = LinearGaussian::new(da, d, s.covariance, s.ridge, s.min_std, s.init_std)
             .with_shrinkage(s.shrinkage);
@@ -266,7 +314,7 @@ impl LinearGaussian {
             g.set_cov(m)
                 .map_err(|_| bad("`cov` is not positive definite".into()))?;
         }
-        Ok(Box::new(g))
+        Ok(g)
     }
 
     fn continuous<'a>(&self, actions: &'a Actions, rows: usize) -> Result<&'a DMatrix<f64>> {
@@ -356,6 +404,13 @@ impl LinearGaussian {
         }
     }
 }
+
+crate::kind_settings::factories!(
+    LinearGaussian,
+    LinearGaussianSettings,
+    ComponentContext,
+    SubPolicy
+);
 
 impl Parametric for LinearGaussian {
     fn kind(&self) -> &str {

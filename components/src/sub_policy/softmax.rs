@@ -19,15 +19,24 @@ use optinf_framework::component::{ComponentContext, FitReport, SampleWeights, Su
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::policy::sample_index;
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
 use rand::Rng;
 
 use crate::glm::{Multinomial, SolverSettings};
-use crate::logit::{ClassNames, Logit, LogitSettings};
+use crate::kind_settings::CheckAs;
+use crate::logit::{ClassNames, Logit};
 use crate::util::{check_input, check_row};
 
 const PLACE: &str = "softmax sub-policy";
+
+crate::logit::logit_settings!(
+    /// The settings of a `softmax` sub-policy over a `Discrete(m)` action space:
+    /// `{"type": "softmax", "features": node, ...}`. Give it features with a constant column.
+    SoftmaxSubPolicySettings,
+    SubPolicy,
+    "softmax",
+    "m − 1 rows (actions 0 .. m − 2; the last action is the reference) of d numbers, d the width of the feature node, as a fitted model saves them."
+);
 
 /// A multinomial-logit sub-policy over discrete actions.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,9 +57,12 @@ impl SoftmaxSubPolicy {
         &self.logit.model
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn SubPolicy>> {
-        let s: LogitSettings = params.parse()?;
+    fn from_settings_as(
+        settings: SoftmaxSubPolicySettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        settings.check_as(&ctx.place, kind)?;
         let m = match ctx.action_space {
             Space::Discrete { n } => n,
             ref other => {
@@ -68,8 +80,9 @@ impl SoftmaxSubPolicy {
             singular: "action",
             count: "m",
         };
-        let logit = Logit::from_settings(s, ctx, params.kind(), m, names)?;
-        Ok(Box::new(SoftmaxSubPolicy { logit }))
+        let solver = settings.solver();
+        let logit = Logit::from_settings(solver, settings.weights, ctx, kind, m, names)?;
+        Ok(SoftmaxSubPolicy { logit })
     }
 
     fn discrete<'a>(&self, actions: &'a Actions, rows: usize) -> Result<&'a [usize]> {
@@ -103,6 +116,13 @@ impl SoftmaxSubPolicy {
         Ok(self.model().log_probs(&x).iter().map(|v| v.exp()).collect())
     }
 }
+
+crate::kind_settings::factories!(
+    SoftmaxSubPolicy,
+    SoftmaxSubPolicySettings,
+    ComponentContext,
+    SubPolicy
+);
 
 parametric_from_field!(SoftmaxSubPolicy, "softmax", logit, PLACE);
 

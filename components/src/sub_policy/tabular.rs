@@ -12,14 +12,23 @@ use optinf_framework::component::{ComponentContext, FitReport, SampleWeights, Su
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::policy::sample_index;
-use optinf_framework::registry::Params;
 use optinf_framework::space::Space;
 use rand::Rng;
 
-use crate::table::{StateTable, TableSettings};
+use crate::kind_settings::CheckAs;
+use crate::table::StateTable;
 use crate::util::discrete_input;
 
 const PLACE: &str = "tabular sub-policy";
+
+crate::table::table_settings!(
+    /// The settings of a `tabular` sub-policy on a `Discrete(n)` state and a `Discrete(m)`
+    /// action space: `{"type": "tabular", "features": node, ...}`.
+    TabularSubPolicySettings,
+    SubPolicy,
+    "tabular",
+    "n rows (one per state) of m probabilities (one per action) summing to 1, as a fitted model saves them."
+);
 
 /// A per-state categorical sub-policy.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,9 +49,12 @@ impl TabularSubPolicy {
         self.table.probs()
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn SubPolicy>> {
-        let s: TableSettings = params.parse()?;
+    fn from_settings_as(
+        settings: TabularSubPolicySettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        settings.check_as(&ctx.place, kind)?;
         let n = discrete_input(ctx, "tabular sub-policy")?;
         let m = match ctx.action_space {
             Space::Discrete { n } => n,
@@ -57,8 +69,16 @@ impl TabularSubPolicy {
                 .into());
             }
         };
-        let table = StateTable::from_settings(s, ctx, params.kind(), "states × actions", n, m)?;
-        Ok(Box::new(TabularSubPolicy { table }))
+        let table = StateTable::from_settings(
+            settings.pseudo_count,
+            settings.probs,
+            ctx,
+            kind,
+            "states × actions",
+            n,
+            m,
+        )?;
+        Ok(TabularSubPolicy { table })
     }
 
     fn discrete<'a>(&self, actions: &'a Actions, rows: usize) -> Result<&'a [usize]> {
@@ -90,6 +110,13 @@ impl TabularSubPolicy {
         Ok(&self.table.probs()[s])
     }
 }
+
+crate::kind_settings::factories!(
+    TabularSubPolicy,
+    TabularSubPolicySettings,
+    ComponentContext,
+    SubPolicy
+);
 
 parametric_from_field!(TabularSubPolicy, "tabular", table, PLACE);
 

@@ -14,9 +14,12 @@ use optinf_framework::component::{
 };
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::Params;
-use serde::Deserialize;
+use optinf_framework::settings::KindSettings;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use crate::kind_settings::{CheckAs, check_probability};
 use crate::util::check_input;
 
 /// A termination with a fixed probability that no fit changes.
@@ -28,15 +31,35 @@ pub struct FixedTermination {
     dim: usize,
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct AlwaysSettings {}
+crate::kind_settings::empty_settings!(
+    /// The settings of an `always` termination, which has no fields: `{"type": "always"}`.
+    AlwaysTerminationSettings,
+    Termination,
+    "always"
+);
 
-#[derive(Deserialize)]
+/// The settings of a `constant` termination: `{"type": "constant", "p": 0.1}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct ConstantSettings {
-    p: f64,
+pub struct ConstantTerminationSettings {
+    /// The termination probability β in every state: a probability in [0, 1]. Required.
+    pub p: f64,
 }
+
+impl ConstantTerminationSettings {
+    /// β ≡ `p`.
+    pub fn new(p: f64) -> Self {
+        ConstantTerminationSettings { p }
+    }
+}
+
+impl CheckAs for ConstantTerminationSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        check_probability(place, kind, "p", self.p)
+    }
+}
+
+crate::kind_settings::kind_settings!(ConstantTerminationSettings, Termination, "constant");
 
 impl FixedTermination {
     /// β ≡ 1 on rows of width `dim`.
@@ -64,33 +87,55 @@ impl FixedTermination {
         self.p
     }
 
-    /// The `always` factory.
+    /// The `always` termination on the context's feature node.
+    pub fn from_always(
+        _settings: AlwaysTerminationSettings,
+        ctx: &ComponentContext,
+    ) -> Result<Self> {
+        Ok(FixedTermination::always(ctx.input_space.dim()))
+    }
+
+    /// The `constant` termination that `settings` describe on the context's feature node, after
+    /// checking `p`.
+    pub fn from_constant(
+        settings: ConstantTerminationSettings,
+        ctx: &ComponentContext,
+    ) -> Result<Self> {
+        Self::constant_as(settings, ctx, ConstantTerminationSettings::KIND)
+    }
+
+    fn constant_as(
+        settings: ConstantTerminationSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        settings.check_as(&ctx.place, kind)?;
+        Ok(FixedTermination::constant(
+            ctx.input_space.dim(),
+            settings.p,
+        ))
+    }
+
+    /// The untyped `always` factory: the spec object's fields parsed as
+    /// [`AlwaysTerminationSettings`].
     pub fn build_always(
         params: &Params<'_>,
         ctx: &ComponentContext,
     ) -> Result<Box<dyn Termination>> {
-        let _: AlwaysSettings = params.parse()?;
-        Ok(Box::new(FixedTermination::always(ctx.input_space.dim())))
+        Ok(Box::new(Self::from_always(params.parse()?, ctx)?))
     }
 
-    /// The `constant` factory.
+    /// The untyped `constant` factory: the spec object's fields parsed as
+    /// [`ConstantTerminationSettings`].
     pub fn build_constant(
         params: &Params<'_>,
         ctx: &ComponentContext,
     ) -> Result<Box<dyn Termination>> {
-        let s: ConstantSettings = params.parse()?;
-        if !(0.0..=1.0).contains(&s.p) {
-            return Err(SpecError::InvalidParams {
-                place: ctx.place.clone(),
-                kind: params.kind().to_string(),
-                message: format!("`p` {} must be a probability in [0, 1]", s.p),
-            }
-            .into());
-        }
-        Ok(Box::new(FixedTermination::constant(
-            ctx.input_space.dim(),
-            s.p,
-        )))
+        Ok(Box::new(Self::constant_as(
+            params.parse()?,
+            ctx,
+            params.kind(),
+        )?))
     }
 }
 

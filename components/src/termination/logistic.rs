@@ -23,14 +23,15 @@ use optinf_framework::component::{
     ComponentContext, FitReport, Parametric, SampleWeights, Termination,
 };
 use optinf_framework::error::{Error, Result, SpecError};
-use optinf_framework::registry::Params;
 use rand::Rng;
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use crate::glm::{
     Multinomial, SolverSettings, default_l2, default_max_iterations, default_tolerance,
 };
+use crate::kind_settings::{CheckAs, invalid};
 use crate::util::check_input;
 
 const PLACE: &str = "logistic termination";
@@ -46,23 +47,37 @@ pub struct LogisticTermination {
     solver: SolverSettings,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `logistic` termination: `{"type": "logistic", "features": node, ...}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
+pub struct LogisticTerminationSettings {
+    /// The termination probability of the unfitted termination in every state (its logit is
+    /// the initial intercept, the weights start at 0): strictly between 0 and 1. Default 0.5.
     #[serde(default = "default_init_prob")]
-    init_prob: f64,
+    pub init_prob: f64,
+    /// Whether the logit has an intercept b besides the feature weights. Default true.
     #[serde(default = "yes")]
-    intercept: bool,
+    pub intercept: bool,
+    /// The L2 strength λ on every parameter (the intercept included), in samples: a finite
+    /// number ≥ 0. Default 0.01.
     #[serde(default = "default_l2")]
-    l2: f64,
+    pub l2: f64,
+    /// The most Newton steps per fit, an integer ≥ 0. Default 100.
     #[serde(default = "default_max_iterations")]
-    max_iterations: usize,
+    pub max_iterations: usize,
+    /// The fit stops when the Newton decrement is at most `tolerance · max(1, mass)`, the mass
+    /// being the total sample weight: a finite number ≥ 0. Default 1e-12.
     #[serde(default = "default_tolerance")]
-    tolerance: f64,
-    #[serde(default)]
-    weights: Option<Vec<f64>>,
-    #[serde(default)]
-    bias: Option<f64>,
+    pub tolerance: f64,
+    /// The saved feature weights w: d finite numbers, d the width of the feature node, as a
+    /// fitted model saves them. Optional: unfitted, w = 0 (with `bias`, they override
+    /// `init_prob`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<Vec<f64>>,
+    /// The saved intercept b, a finite number (only with `"intercept": true`). Optional:
+    /// unfitted, b = logit(`init_prob`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bias: Option<f64>,
 }
 
 fn default_init_prob() -> f64 {
@@ -72,6 +87,59 @@ fn default_init_prob() -> f64 {
 fn yes() -> bool {
     true
 }
+
+impl Default for LogisticTerminationSettings {
+    fn default() -> Self {
+        LogisticTerminationSettings::init_prob(default_init_prob())
+    }
+}
+
+impl LogisticTerminationSettings {
+    /// The default settings with the initial termination probability `init_prob`.
+    pub fn init_prob(init_prob: f64) -> Self {
+        let solver = SolverSettings::default();
+        LogisticTerminationSettings {
+            init_prob,
+            intercept: true,
+            l2: solver.l2,
+            max_iterations: solver.max_iterations,
+            tolerance: solver.tolerance,
+            weights: None,
+            bias: None,
+        }
+    }
+
+    /// The solver settings (`l2`, `max_iterations`, `tolerance`).
+    pub fn solver(&self) -> SolverSettings {
+        SolverSettings {
+            l2: self.l2,
+            max_iterations: self.max_iterations,
+            tolerance: self.tolerance,
+        }
+    }
+}
+
+impl CheckAs for LogisticTerminationSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        self.solver().check(place, kind)?;
+        let bad = |message: String| invalid(place, kind, message);
+        if !(self.init_prob > 0.0 && self.init_prob < 1.0) {
+            return Err(bad(format!(
+                "`init_prob` {} must lie strictly between 0 and 1 (its logit is the initial bias); for a fixed 0 or 1 use the `constant` or `always` termination",
+                self.init_prob
+            )));
+        }
+        match (self.intercept, self.bias) {
+            (true, Some(b)) if !b.is_finite() => Err(bad(format!("`bias` {b} must be finite"))),
+            (false, Some(_)) => Err(bad(
+                "`bias` given with \"intercept\": false; drop one of them".into(),
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
+crate::kind_settings::kind_settings!(LogisticTerminationSettings, Termination, "logistic");
 
 impl LogisticTermination {
     /// w = 0 and b = logit(`init_prob`) on features of width `dim`.
@@ -124,57 +192,44 @@ impl LogisticTermination {
         x
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Termination>> {
-        let s: Settings = params.parse()?;
-        let solver = SolverSettings {
-            l2: s.l2,
-            max_iterations: s.max_iterations,
-            tolerance: s.tolerance,
-        };
-        solver.validate(&ctx.place, params.kind())?;
-        let bad = |message: String| -> Error {
-            SpecError::InvalidParams {
-                place: ctx.place.clone(),
-                kind: params.kind().to_string(),
-                message,
-            }
-            .into()
-        };
-        if !(s.init_prob > 0.0 && s.init_prob < 1.0) {
-            return Err(bad(format!(
-                "`init_prob` {} must lie strictly between 0 and 1 (its logit is the initial bias); for a fixed 0 or 1 use the `constant` or `always` termination",
-                s.init_prob
-            )));
-        }
+    fn from_settings_as(
+        s: LogisticTerminationSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        s.check_as(&ctx.place, kind)?;
         let d = ctx.input_space.dim();
-        let mut t = LogisticTermination::new(d, s.init_prob, s.intercept, solver);
+        let mut t = LogisticTermination::new(d, s.init_prob, s.intercept, s.solver());
         if s.weights.is_some() || s.bias.is_some() {
             let w = s.weights.unwrap_or_else(|| vec![0.0; d]);
             if w.len() != d || w.iter().any(|v| !v.is_finite()) {
-                return Err(bad(format!(
-                    "`weights` must hold {d} finite numbers (the width of node `{}`), found {}",
-                    ctx.input_node,
-                    w.len()
-                )));
+                return Err(invalid(
+                    &ctx.place,
+                    kind,
+                    format!(
+                        "`weights` must hold {d} finite numbers (the width of node `{}`), found {}",
+                        ctx.input_node,
+                        w.len()
+                    ),
+                )
+                .into());
             }
             let mut flat = w;
-            match (s.intercept, s.bias) {
-                (true, Some(b)) if b.is_finite() => flat.push(b),
-                (true, Some(b)) => return Err(bad(format!("`bias` {b} must be finite"))),
-                (true, None) => flat.push(t.bias()),
-                (false, Some(_)) => {
-                    return Err(bad(
-                        "`bias` given with \"intercept\": false; drop one of them".into(),
-                    ));
-                }
-                (false, None) => {}
+            if s.intercept {
+                flat.push(s.bias.unwrap_or_else(|| t.bias()));
             }
             t.model.set_flat(&ctx.place, &flat)?;
         }
-        Ok(Box::new(t))
+        Ok(t)
     }
 }
+
+crate::kind_settings::factories!(
+    LogisticTermination,
+    LogisticTerminationSettings,
+    ComponentContext,
+    Termination
+);
 
 impl Parametric for LogisticTermination {
     fn kind(&self) -> &str {

@@ -12,13 +12,15 @@ use optinf_framework::component::{
     ComponentContext, FitReport, Parametric, SampleWeights, Termination,
 };
 use optinf_framework::error::{Error, Result, SpecError};
-use optinf_framework::registry::Params;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
-use serde::Deserialize;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
-use crate::util::{check_pseudo_count, check_size, discrete_input, state_indices};
+use crate::kind_settings::{CheckAs, check_probability, check_pseudo_count, invalid};
+use crate::table::default_pseudo_count;
+use crate::util::{check_size, discrete_input, state_indices};
 
 const PLACE: &str = "tabular termination";
 
@@ -29,24 +31,54 @@ pub struct TabularTermination {
     pseudo_count: f64,
 }
 
-#[derive(Deserialize)]
+/// The settings of a `tabular` termination on a `Discrete(n)` state:
+/// `{"type": "tabular", "features": node, ...}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
-struct Settings {
+pub struct TabularTerminationSettings {
+    /// The termination probability of every state before the first fit: a probability in
+    /// [0, 1]. Default 0.5.
     #[serde(default = "default_init_prob")]
-    init_prob: f64,
+    pub init_prob: f64,
+    /// The pseudo-count c added to the weighted counts of terminating and of continuing in the
+    /// closed-form fit, in samples: a finite number ≥ 0. Default 0.01.
     #[serde(default = "default_pseudo_count")]
-    pseudo_count: f64,
-    #[serde(default)]
-    probs: Option<Vec<f64>>,
+    pub pseudo_count: f64,
+    /// The saved termination probabilities: n probabilities in [0, 1], one per state, as a
+    /// fitted model saves them (they override `init_prob`). Optional.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probs: Option<Vec<f64>>,
 }
 
 fn default_init_prob() -> f64 {
     0.5
 }
 
-fn default_pseudo_count() -> f64 {
-    0.01
+impl Default for TabularTerminationSettings {
+    fn default() -> Self {
+        TabularTerminationSettings::init_prob(default_init_prob())
+    }
 }
+
+impl TabularTerminationSettings {
+    /// The default settings with the initial termination probability `init_prob`.
+    pub fn init_prob(init_prob: f64) -> Self {
+        TabularTerminationSettings {
+            init_prob,
+            pseudo_count: default_pseudo_count(),
+            probs: None,
+        }
+    }
+}
+
+impl CheckAs for TabularTerminationSettings {
+    fn check_as(&self, place: &str, kind: &str) -> Result<(), SpecError> {
+        check_pseudo_count(place, kind, self.pseudo_count)?;
+        check_probability(place, kind, "init_prob", self.init_prob)
+    }
+}
+
+crate::kind_settings::kind_settings!(TabularTerminationSettings, Termination, "tabular");
 
 impl TabularTermination {
     /// Probability `p` in each of `states` states.
@@ -62,26 +94,15 @@ impl TabularTermination {
         &self.probs
     }
 
-    /// The registry factory.
-    pub fn build(params: &Params<'_>, ctx: &ComponentContext) -> Result<Box<dyn Termination>> {
-        let s: Settings = params.parse()?;
+    fn from_settings_as(
+        s: TabularTerminationSettings,
+        ctx: &ComponentContext,
+        kind: &str,
+    ) -> Result<Self> {
+        s.check_as(&ctx.place, kind)?;
         let n = discrete_input(ctx, "tabular termination")?;
-        check_size(&ctx.place, params.kind(), "states", n, 1)?;
-        check_pseudo_count(&ctx.place, params.kind(), s.pseudo_count)?;
-        let bad = |message: String| -> Error {
-            SpecError::InvalidParams {
-                place: ctx.place.clone(),
-                kind: params.kind().to_string(),
-                message,
-            }
-            .into()
-        };
-        if !(0.0..=1.0).contains(&s.init_prob) {
-            return Err(bad(format!(
-                "`init_prob` {} must be a probability in [0, 1]",
-                s.init_prob
-            )));
-        }
+        check_size(&ctx.place, kind, "states", n, 1)?;
+        let bad = |message: String| -> Error { invalid(&ctx.place, kind, message).into() };
         let mut t = TabularTermination::constant(n, s.init_prob, s.pseudo_count);
         if let Some(p) = s.probs {
             if p.len() != n {
@@ -95,9 +116,16 @@ impl TabularTermination {
             }
             t.probs = p;
         }
-        Ok(Box::new(t))
+        Ok(t)
     }
 }
+
+crate::kind_settings::factories!(
+    TabularTermination,
+    TabularTerminationSettings,
+    ComponentContext,
+    Termination
+);
 
 impl Parametric for TabularTermination {
     fn kind(&self) -> &str {
