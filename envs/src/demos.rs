@@ -27,6 +27,7 @@ use optinf_framework::registry::Params;
 use optinf_framework::rng::{seeded, streams};
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -45,19 +46,24 @@ pub trait Demonstrator: Send + Debug {
     fn act(&mut self, observation: &[f64], rng: &mut dyn Rng) -> Result<Action>;
 }
 
-/// The pendulum demonstrator's settings (module docs); every field has the ALGORITHMS §7.1 default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of the pendulum's demonstrator (module docs; `docs/algorithms.md` §28): the
+/// `settings` of an experiment's `"data": {"type": "demonstrator", ...}` on `pendulum`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PendulumDemoSettings {
-    /// Proportional gain of the stabilising band on sin θ (100).
+    /// The proportional gain k_p of the stabilising band on sin θ, in Nm: a finite number.
+    /// Default 100.
     pub kp: f64,
-    /// Derivative gain of the stabilising band on θ̇ (20).
+    /// The derivative gain k_d of the stabilising band on θ̇, in Nm·s/rad: a finite number.
+    /// Default 20.
     pub kd: f64,
-    /// Torque of the accelerating bands (300 Nm).
+    /// The torque of the two accelerating bands, in Nm: a finite number. Default 300.
     pub swing_torque: f64,
-    /// The stabilising band is E ≥ `energy_fraction` · m g l (0.9).
+    /// The stabilising band is E ≥ `energy_fraction` · m g l (E the pendulum's energy): a
+    /// finite number. Default 0.9.
     pub energy_fraction: f64,
-    /// Standard deviation of the Gaussian noise added to the commanded torque (10 Nm).
+    /// The standard deviation of the Gaussian noise added to the commanded torque, in Nm: a
+    /// finite number ≥ 0. Default 10.
     pub noise_std: f64,
 }
 
@@ -154,11 +160,13 @@ impl Demonstrator for PendulumDemonstrator {
     }
 }
 
-/// The grid demonstrator's settings.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of the grid worlds' demonstrator (module docs): the `settings` of an
+/// experiment's `"data": {"type": "demonstrator", ...}` on a grid world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct GridDemoSettings {
-    /// Probability of a uniformly random action instead of a shortest-path one (0.1).
+    /// The probability ε of a uniformly random action instead of a shortest-path one: a
+    /// probability in [0, 1]. Default 0.1.
     pub epsilon: f64,
 }
 

@@ -26,27 +26,49 @@ pub mod grid;
 pub mod pendulum;
 
 use optinf_framework::registry::{Origin, Registry};
+use optinf_framework::settings::KindSettings;
 
-pub use demos::{Demonstrator, demonstrator, demonstrator_for, record};
-pub use grid::{GridMap, GridWorld, MapError};
+pub use demos::{
+    Demonstrator, GridDemoSettings, PendulumDemoSettings, demonstrator, demonstrator_for, record,
+};
+pub use grid::{
+    CorridorsSettings, GridMap, GridSettings, GridWorld, GridWorldSettings, MapError,
+    ObstaclesSettings, TwoRoomsSettings,
+};
 pub use pendulum::{Pendulum, PendulumSettings};
 
-/// Registers this crate's environments: `pendulum`, `grid`, `two_rooms`, `corridors`,
-/// `obstacles`.
+/// Registers this crate's environments, each with its settings struct: `pendulum`
+/// ([`PendulumSettings`]), `grid` ([`GridWorldSettings`]), `two_rooms`, `corridors` and
+/// `obstacles` ([`TwoRoomsSettings`], [`CorridorsSettings`], [`ObstaclesSettings`]).
 pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
     let mut r = registry.registrar(Origin::built_in("optinf-envs"));
-    r.environment(
-        pendulum::KIND,
+    r.typed_environment(
         "under-powered pendulum swing-up: 10 kg, 0.5 m, 30 Nm cap, 100 steps at 33 Hz (paper Sect. 5.1)",
-        Pendulum::build,
+        Pendulum::boxed,
     )?;
-    r.environment(
-        grid::GRID_KIND,
+    r.typed_environment(
         "grid world on a text map: {\"map\": \"file.txt\"} or {\"map_text\": \"...\"} (paper Sect. 5.2.1 rules)",
-        GridWorld::factory(grid::GRID_KIND),
+        grid::boxed_grid,
     )?;
-    for (kind, summary, _) in grid::NAMED_MAPS {
-        r.environment(kind, summary, GridWorld::factory(kind))?;
-    }
+    r.typed_environment(
+        summary_of(TwoRoomsSettings::KIND),
+        grid::boxed_named::<TwoRoomsSettings>,
+    )?;
+    r.typed_environment(
+        summary_of(CorridorsSettings::KIND),
+        grid::boxed_named::<CorridorsSettings>,
+    )?;
+    r.typed_environment(
+        summary_of(ObstaclesSettings::KIND),
+        grid::boxed_named::<ObstaclesSettings>,
+    )?;
     Ok(())
+}
+
+/// The summary of a built-in map's kind.
+fn summary_of(kind: &str) -> &'static str {
+    grid::NAMED_MAPS
+        .iter()
+        .find(|(k, _, _)| *k == kind)
+        .map_or("grid world on a built-in map", |(_, summary, _)| *summary)
 }

@@ -47,9 +47,11 @@ use optinf_framework::data::Action;
 use optinf_framework::env::{Environment, Step};
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{EnvironmentContext, Params};
+use optinf_framework::settings::{KindSettings, family};
 use optinf_framework::space::Space;
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -62,30 +64,46 @@ pub const KIND: &str = "pendulum";
 /// docs): the first omitted Taylor terms are ν⁶/720 ≈ 2.2e-17 and ν⁷/5040 ≈ 1.6e-20 at ν = 0.005.
 const FAST_PATH_MAX_ROTATION: f64 = 0.005;
 
-/// The pendulum's settings: every physical constant is a spec field with the paper's default.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of a `pendulum` environment, `{"type": "pendulum", ...}`: every physical
+/// constant is a field with the paper's default (see `docs/algorithms.md` §28).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PendulumSettings {
-    /// Mass m in kg (paper: 10).
+    /// The mass m in kg: a finite number > 0. Default 10 (the paper's).
     pub mass: f64,
-    /// Length l in m (paper: 0.5).
+    /// The length l in m: a finite number > 0. Default 0.5 (the paper's).
     pub length: f64,
-    /// Friction coefficient multiplying θ̇ in the acceleration (paper: 0.2).
+    /// The friction coefficient f multiplying θ̇ in the angular acceleration, in 1/s: a finite
+    /// number ≥ 0 and below 1 / `dt`. Default 0.2 (the paper's).
     pub friction: f64,
-    /// Gravitational acceleration g in m/s² (9.81).
+    /// The gravitational acceleration g in m/s²: a finite number. Default 9.81.
     pub gravity: f64,
-    /// Torque limit u_max in Nm (paper: 30); commanded torques are clipped to ±u_max.
+    /// The torque limit u_max in Nm: a finite number ≥ 0; commanded torques are clipped to
+    /// ±u_max. Default 30 (the paper's).
     pub max_torque: f64,
-    /// Integration step in s (paper: 1e-4, i.e. 10 kHz).
+    /// The integration step dt in s: a finite number > 0. Default 1e-4 (10 kHz, the paper's).
     pub dt: f64,
-    /// Sub-steps per control step (303: 33 Hz control at 10 kHz).
+    /// The integration steps per control step, an integer ≥ 1. Default 303 (33 Hz control at
+    /// 10 kHz).
     pub substeps: usize,
-    /// Control steps per episode (paper: 100).
+    /// The control steps per episode, an integer ≥ 1. Default 100 (the paper's).
     pub steps: usize,
-    /// Standard deviation σ of the start angle around π (ALGORITHMS §7.1: 0.05 rad).
+    /// The standard deviation σ of the start angle around π, in rad: a finite number ≥ 0.
+    /// Default 0.05.
     pub start_std: f64,
-    /// Declared bound of θ̇ in the observation space, rad/s (ALGORITHMS §6.1: 16). Not enforced.
+    /// The declared bound of θ̇ in the observation space, in rad/s: a finite number > 0; it only
+    /// scales feature maps, θ̇ is not clipped. Default 16 (a swing-up passes the bottom at
+    /// about 15 rad/s).
     pub velocity_bound: f64,
+}
+
+impl KindSettings for PendulumSettings {
+    type Family = family::Environment;
+    const KIND: &'static str = KIND;
+
+    fn check(&self, place: &str) -> Result<(), SpecError> {
+        self.validate(place)
+    }
 }
 
 impl Default for PendulumSettings {
@@ -317,9 +335,19 @@ impl Pendulum {
         Pendulum::new(settings)
     }
 
-    /// The registry factory.
+    /// The untyped registry factory: the spec object's fields as [`PendulumSettings`].
     pub fn build(params: &Params<'_>, ctx: &EnvironmentContext) -> Result<Box<dyn Environment>> {
         Ok(Box::new(Pendulum::from_params(params.json(), &ctx.place)?))
+    }
+
+    /// The typed registry factory: [`Pendulum::new`] after checking the settings at the spec
+    /// object's place.
+    pub(crate) fn boxed(
+        settings: PendulumSettings,
+        ctx: &EnvironmentContext,
+    ) -> Result<Box<dyn Environment>> {
+        settings.validate(&ctx.place)?;
+        Ok(Box::new(Pendulum::new(settings)?))
     }
 
     /// The settings.

@@ -13,18 +13,18 @@
 //! Every kind also takes `success_prob` (0.8) and `steps` (500). A `map` path is read relative to
 //! the working directory.
 
+pub mod kinds;
 pub mod map;
 pub mod value_iteration;
 pub mod world;
 
-use std::path::PathBuf;
-
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{EnvironmentContext, Params};
-use serde::Deserialize;
+use optinf_framework::settings::KindSettings;
 use serde_json::Value;
 
+pub use kinds::{CorridorsSettings, GridWorldSettings, ObstaclesSettings, TwoRoomsSettings};
 pub use map::{Direction, GridMap, MapError};
 pub use value_iteration::{Solution, solve};
 pub use world::{GridSettings, GridWorld, MapSource, SLIP_DIRECTIONS};
@@ -59,83 +59,65 @@ pub fn named_map_text(kind: &str) -> Option<&'static str> {
         .map(|(_, _, text)| *text)
 }
 
-#[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
-struct GridParams {
-    #[serde(default)]
-    map: Option<PathBuf>,
-    #[serde(default)]
-    map_text: Option<String>,
-    #[serde(default = "default_success_prob")]
-    success_prob: f64,
-    #[serde(default = "default_steps")]
-    steps: usize,
-}
-
-fn default_success_prob() -> f64 {
-    GridSettings::default().success_prob
-}
-
-fn default_steps() -> usize {
-    GridSettings::default().steps
-}
-
 fn map_error(place: &str, source: &str, err: &MapError) -> Error {
     SpecError::invalid(place, format!("{source}: {err}")).into()
 }
 
 impl GridWorld {
-    /// Builds the grid world of `kind` (`grid` or a built-in map) from spec parameters.
+    /// Builds the grid world of `kind` (`grid` or a built-in map) from spec parameters: the
+    /// fields of [`GridWorldSettings`] for `grid`, of [`GridSettings`] for a built-in map.
     pub fn from_kind(kind: &str, params: &Value, place: &str) -> Result<GridWorld> {
         if kind == GRID_KIND {
-            let p: GridParams = Params::new(kind, place, params).parse()?;
-            let settings = GridSettings {
-                success_prob: p.success_prob,
-                steps: p.steps,
-            };
-            settings.validate(place)?;
-            let (map, source) = match (p.map, p.map_text) {
-                (Some(path), None) => {
-                    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-                    let shown = format!("map file {}", path.display());
-                    let map = GridMap::parse(&text).map_err(|e| map_error(place, &shown, &e))?;
-                    (map, MapSource::File(path))
-                }
-                (None, Some(text)) => {
-                    let map =
-                        GridMap::parse(&text).map_err(|e| map_error(place, "map_text", &e))?;
-                    (map, MapSource::Text)
-                }
-                (Some(_), Some(_)) => {
-                    return Err(SpecError::invalid(
-                        place,
-                        "give either `map` (a file) or `map_text`, not both",
-                    )
-                    .into());
-                }
-                (None, None) => {
-                    return Err(SpecError::invalid(
-                        place,
-                        "kind `grid` needs `map` (a map file) or `map_text` (the map itself); the built-in maps are the kinds two_rooms, corridors and obstacles",
-                    )
-                    .into());
-                }
-            };
-            return GridWorld::new(kind, map, source, settings);
+            let settings: GridWorldSettings = Params::new(kind, place, params).parse()?;
+            return GridWorld::from_settings(settings, place);
         }
-        let text = named_map_text(kind).ok_or_else(|| {
-            SpecError::invalid(
+        if named_map_text(kind).is_none() {
+            return Err(SpecError::invalid(
                 place,
                 format!("`{kind}` is not a grid-world kind; known: grid, two_rooms, corridors, obstacles"),
             )
-        })?;
+            .into());
+        }
         let settings: GridSettings = Params::new(kind, place, params).parse()?;
+        GridWorld::on_named_map(kind, settings, place)
+    }
+
+    /// The `grid` world that `settings` describe (the map file is read relative to the working
+    /// directory); errors name `place`.
+    pub fn from_settings(settings: GridWorldSettings, place: &str) -> Result<GridWorld> {
+        settings.check(place)?;
+        let rules = settings.rules();
+        let (map, source) = match (settings.map, settings.map_text) {
+            (Some(path), _) => {
+                let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+                let shown = format!("map file {}", path.display());
+                let map = GridMap::parse(&text).map_err(|e| map_error(place, &shown, &e))?;
+                (map, MapSource::File(path))
+            }
+            (None, text) => {
+                let text = text.unwrap_or_default();
+                let map = GridMap::parse(&text).map_err(|e| map_error(place, "map_text", &e))?;
+                (map, MapSource::Text)
+            }
+        };
+        GridWorld::new(GRID_KIND, map, source, rules)
+    }
+
+    /// The built-in map of `kind` (`two_rooms`, `corridors` or `obstacles`) with the rules
+    /// `settings`; errors name `place`.
+    pub fn on_named_map(kind: &str, settings: GridSettings, place: &str) -> Result<GridWorld> {
+        let text = named_map_text(kind).ok_or_else(|| {
+            SpecError::invalid(
+                place,
+                format!("`{kind}` is not a built-in map; known: two_rooms, corridors, obstacles"),
+            )
+        })?;
         settings.validate(place)?;
         let map = GridMap::parse(text).map_err(|e| map_error(place, kind, &e))?;
         GridWorld::new(kind, map, MapSource::Named, settings)
     }
 
-    /// A registry factory for `kind`.
+    /// A registry factory for `kind`, reading untyped parameters ([`GridWorld::from_kind`]).
     pub fn factory(
         kind: &'static str,
     ) -> impl Fn(&Params<'_>, &EnvironmentContext) -> Result<Box<dyn Environment>> + Send + Sync + 'static
@@ -152,4 +134,24 @@ impl GridWorld {
     pub fn named(kind: &str) -> Result<GridWorld> {
         GridWorld::from_kind(kind, &Value::Null, kind)
     }
+}
+
+/// The typed registry factory of the `grid` kind.
+pub(crate) fn boxed_grid(
+    settings: GridWorldSettings,
+    ctx: &EnvironmentContext,
+) -> Result<Box<dyn Environment>> {
+    Ok(Box::new(GridWorld::from_settings(settings, &ctx.place)?))
+}
+
+/// The typed registry factory of a built-in map's kind `S::KIND`.
+pub(crate) fn boxed_named<S>(settings: S, ctx: &EnvironmentContext) -> Result<Box<dyn Environment>>
+where
+    S: KindSettings + Into<GridSettings>,
+{
+    Ok(Box::new(GridWorld::on_named_map(
+        S::KIND,
+        settings.into(),
+        &ctx.place,
+    )?))
 }

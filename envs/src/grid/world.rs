@@ -31,6 +31,7 @@ use optinf_framework::env::{Environment, Step};
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::space::Space;
 use rand::{Rng, RngExt};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
@@ -40,13 +41,16 @@ use super::map::{Direction, GridMap};
 /// of the paper's "neighbouring cells"). The intended direction is among them.
 pub const SLIP_DIRECTIONS: [Direction; 4] = Direction::ALL;
 
-/// The settings every grid world takes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The rules every grid world takes: the settings of the built-in maps' kinds
+/// (`two_rooms`, `corridors`, `obstacles`) and, with a map, of `grid`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct GridSettings {
-    /// Probability that a move goes where intended (paper: 0.8).
+    /// The probability that a move goes where intended (a failed move goes to one of the four
+    /// adjacent cells uniformly): a probability in [0, 1]. Default 0.8 (the paper's).
     pub success_prob: f64,
-    /// Steps per episode T (paper: 500).
+    /// The steps per episode T, an integer ≥ 1; reaching the goal at step t pays T − t. Default
+    /// 500 (the paper's).
     pub steps: usize,
 }
 
