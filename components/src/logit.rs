@@ -26,6 +26,7 @@ macro_rules! logit_settings {
             /// The L2 strength λ of the Newton/IRLS fit, in samples (it weighs as much as λ
             /// observations): a finite number ≥ 0. Default 0.01.
             #[serde(default = "crate::glm::default_l2")]
+            #[schemars(range(min = 0.0))]
             pub l2: f64,
             /// The most Newton steps per fit, an integer ≥ 0. Default 100.
             #[serde(default = "crate::glm::default_max_iterations")]
@@ -33,6 +34,7 @@ macro_rules! logit_settings {
             /// The fit stops when the Newton decrement is at most `tolerance · max(1, mass)`,
             /// the mass being the total sample weight: a finite number ≥ 0. Default 1e-12.
             #[serde(default = "crate::glm::default_tolerance")]
+            #[schemars(range(min = 0.0))]
             pub tolerance: f64,
             #[doc = concat!("The saved weights, ", $rows, " Optional: unfitted, all weights are 0 (uniform).")]
             #[serde(default, skip_serializing_if = "Option::is_none")]

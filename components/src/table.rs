@@ -35,6 +35,7 @@ macro_rules! table_settings {
             /// The pseudo-count c added to every weighted count of the closed-form fit, in
             /// samples: a finite number ≥ 0. Default 0.01.
             #[serde(default = "crate::table::default_pseudo_count")]
+            #[schemars(range(min = 0.0))]
             pub pseudo_count: f64,
             #[doc = concat!("The saved probabilities, ", $rows, " Optional: unfitted, every row is uniform.")]
             #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -64,6 +64,7 @@ pub struct PendulumDemoSettings {
     pub energy_fraction: f64,
     /// The standard deviation of the Gaussian noise added to the commanded torque, in Nm: a
     /// finite number ≥ 0. Default 10.
+    #[schemars(range(min = 0.0))]
     pub noise_std: f64,
 }
 
@@ -167,6 +168,7 @@ impl Demonstrator for PendulumDemonstrator {
 pub struct GridDemoSettings {
     /// The probability ε of a uniformly random action instead of a shortest-path one: a
     /// probability in [0, 1]. Default 0.1.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub epsilon: f64,
 }
 

@@ -75,21 +75,26 @@ pub struct PendulumSettings {
     pub length: f64,
     /// The friction coefficient f multiplying θ̇ in the angular acceleration, in 1/s: a finite
     /// number ≥ 0 and below 1 / `dt`. Default 0.2 (the paper's).
+    #[schemars(range(min = 0.0))]
     pub friction: f64,
     /// The gravitational acceleration g in m/s²: a finite number. Default 9.81.
     pub gravity: f64,
     /// The torque limit u_max in Nm: a finite number ≥ 0; commanded torques are clipped to
     /// ±u_max. Default 30 (the paper's).
+    #[schemars(range(min = 0.0))]
     pub max_torque: f64,
     /// The integration step dt in s: a finite number > 0. Default 1e-4 (10 kHz, the paper's).
     pub dt: f64,
     /// The integration steps per control step, an integer ≥ 1. Default 303 (33 Hz control at
     /// 10 kHz).
+    #[schemars(range(min = 1))]
     pub substeps: usize,
     /// The control steps per episode, an integer ≥ 1. Default 100 (the paper's).
+    #[schemars(range(min = 1))]
     pub steps: usize,
     /// The standard deviation σ of the start angle around π, in rad: a finite number ≥ 0.
     /// Default 0.05.
+    #[schemars(range(min = 0.0))]
     pub start_std: f64,
     /// The declared bound of θ̇ in the observation space, in rad/s: a finite number > 0; it only
     /// scales feature maps, θ̇ is not clipped. Default 16 (a swing-up passes the bottom at

@@ -42,6 +42,7 @@ pub struct CategoricalSettings {
     /// The pseudo-count c added to every weighted action count of the closed-form fit, in
     /// samples: a finite number ≥ 0. Default 0.01.
     #[serde(default = "default_pseudo_count")]
+    #[schemars(range(min = 0.0))]
     pub pseudo_count: f64,
     /// The saved action probabilities: m numbers ≥ 0 (one per action) summing to 1, as a fitted
     /// model saves them. Optional: unfitted, the distribution is uniform.

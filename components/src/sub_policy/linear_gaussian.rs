@@ -99,10 +99,12 @@ pub struct LinearGaussianSettings {
     /// The ridge ρ of the weighted least-squares fit of W, in samples: a finite number ≥ 0.
     /// Default 1e-6.
     #[serde(default = "default_ridge")]
+    #[schemars(range(min = 0.0))]
     pub ridge: f64,
     /// The relative ridge s (the ridge of standardised features; it shrinks every gain by about
     /// 1/(1 + s) per fit): a finite number ≥ 0. Default 0 (none).
     #[serde(default)]
+    #[schemars(range(min = 0.0))]
     pub shrinkage: f64,
     /// The floor of every standard deviation of Σ, in action units: a finite number > 0.
     /// Default 1e-3.

@@ -43,6 +43,7 @@ crate::kind_settings::empty_settings!(
 #[serde(deny_unknown_fields)]
 pub struct ConstantTerminationSettings {
     /// The termination probability β in every state: a probability in [0, 1]. Required.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub p: f64,
 }
 

@@ -54,6 +54,7 @@ pub struct LogisticTerminationSettings {
     /// The termination probability of the unfitted termination in every state (its logit is
     /// the initial intercept, the weights start at 0): strictly between 0 and 1. Default 0.5.
     #[serde(default = "default_init_prob")]
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub init_prob: f64,
     /// Whether the logit has an intercept b besides the feature weights. Default true.
     #[serde(default = "yes")]
@@ -61,6 +62,7 @@ pub struct LogisticTerminationSettings {
     /// The L2 strength λ on every parameter (the intercept included), in samples: a finite
     /// number ≥ 0. Default 0.01.
     #[serde(default = "default_l2")]
+    #[schemars(range(min = 0.0))]
     pub l2: f64,
     /// The most Newton steps per fit, an integer ≥ 0. Default 100.
     #[serde(default = "default_max_iterations")]
@@ -68,6 +70,7 @@ pub struct LogisticTerminationSettings {
     /// The fit stops when the Newton decrement is at most `tolerance · max(1, mass)`, the mass
     /// being the total sample weight: a finite number ≥ 0. Default 1e-12.
     #[serde(default = "default_tolerance")]
+    #[schemars(range(min = 0.0))]
     pub tolerance: f64,
     /// The saved feature weights w: d finite numbers, d the width of the feature node, as a
     /// fitted model saves them. Optional: unfitted, w = 0 (with `bias`, they override

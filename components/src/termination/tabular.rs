@@ -39,10 +39,12 @@ pub struct TabularTerminationSettings {
     /// The termination probability of every state before the first fit: a probability in
     /// [0, 1]. Default 0.5.
     #[serde(default = "default_init_prob")]
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub init_prob: f64,
     /// The pseudo-count c added to the weighted counts of terminating and of continuing in the
     /// closed-form fit, in samples: a finite number ≥ 0. Default 0.01.
     #[serde(default = "default_pseudo_count")]
+    #[schemars(range(min = 0.0))]
     pub pseudo_count: f64,
     /// The saved termination probabilities: n probabilities in [0, 1], one per state, as a
     /// fitted model saves them (they override `init_prob`). Optional.

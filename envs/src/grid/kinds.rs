@@ -28,10 +28,12 @@ pub struct GridWorldSettings {
     /// The probability that a move goes where intended (a failed move goes to one of the four
     /// adjacent cells uniformly): a probability in [0, 1]. Default 0.8 (the paper's).
     #[serde(default = "default_success_prob")]
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub success_prob: f64,
     /// The steps per episode T, an integer ≥ 1; reaching the goal at step t pays T − t. Default
     /// 500 (the paper's).
     #[serde(default = "default_steps")]
+    #[schemars(range(min = 1))]
     pub steps: usize,
 }
 

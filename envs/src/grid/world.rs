@@ -48,9 +48,11 @@ pub const SLIP_DIRECTIONS: [Direction; 4] = Direction::ALL;
 pub struct GridSettings {
     /// The probability that a move goes where intended (a failed move goes to one of the four
     /// adjacent cells uniformly): a probability in [0, 1]. Default 0.8 (the paper's).
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub success_prob: f64,
     /// The steps per episode T, an integer ≥ 1; reaching the goal at step t pays T − t. Default
     /// 500 (the paper's).
+    #[schemars(range(min = 1))]
     pub steps: usize,
 }
 
