@@ -3,34 +3,65 @@
 //! The option model's built-in components (Sect. 2.2.2, Sect. 5), each a registered kind usable
 //! from a JSON spec:
 //!
-//! | family | kind | what it is |
-//! |---|---|---|
-//! | feature map | `tabular` | one-hot of a `Discrete(n)` state ([`TabularFeatures`]) |
-//! | feature map | `polynomial` | all monomials of degree ≤ n of inputs scaled to [−1, 1]; degree 2 is the paper's squared expansion ([`PolynomialFeatures`]) |
-//! | feature map | `fourier` | full coupled Fourier basis of order n, (n + 1)^d features ([`FourierFeatures`]) |
-//! | feature map | `periodic` | chosen angle dimensions → (sin, cos), others passed through ([`PeriodicFeatures`]) |
-//! | feature map | `bias` | the input with a constant 1 appended ([`BiasFeatures`]) |
-//! | feature map | `concat` | identity; names the concatenation of a list of inputs ([`ConcatFeatures`]) |
-//! | activation | `tabular` | a categorical over options per discrete state ([`TabularActivation`]) |
-//! | activation | `softmax` | multinomial logistic regression over features, Newton/IRLS ([`SoftmaxActivation`]) |
-//! | termination | `tabular` | a Bernoulli per discrete state ([`TabularTermination`]) |
-//! | termination | `logistic` | logistic regression over features, Newton/IRLS ([`LogisticTermination`]) |
-//! | termination | `always` | β ≡ 1, terminations disabled (Fig. 7b) ([`FixedTermination`]) |
-//! | termination | `constant` | β ≡ p, a fixed termination prior (Fig. 7a) ([`FixedTermination`]) |
-//! | sub-policy | `categorical` | a state-independent categorical over discrete actions ([`CategoricalSubPolicy`]) |
-//! | sub-policy | `softmax` | a categorical over discrete actions, logits linear in features ([`SoftmaxSubPolicy`]) |
-//! | sub-policy | `tabular` | a categorical over discrete actions per discrete state, closed form ([`TabularSubPolicy`]) |
-//! | sub-policy | `linear_gaussian` | a ~ N(W φ, Σ), full or diagonal Σ, weighted ridge least squares ([`LinearGaussian`]) |
+//! | family | kind | what it is | settings |
+//! |---|---|---|---|
+//! | feature map | `tabular` | one-hot of a `Discrete(n)` state ([`TabularFeatures`]) | [`TabularFeaturesSettings`] |
+//! | feature map | `polynomial` | all monomials of degree ≤ n of inputs scaled to [−1, 1]; degree 2 is the paper's squared expansion ([`PolynomialFeatures`]) | [`PolynomialSettings`] |
+//! | feature map | `fourier` | full coupled Fourier basis of order n, (n + 1)^d features ([`FourierFeatures`]) | [`FourierSettings`] |
+//! | feature map | `periodic` | chosen angle dimensions → (sin, cos), others passed through ([`PeriodicFeatures`]) | [`PeriodicSettings`] |
+//! | feature map | `bias` | the input with a constant 1 appended ([`BiasFeatures`]) | [`BiasSettings`] |
+//! | feature map | `concat` | identity; names the concatenation of a list of inputs ([`ConcatFeatures`]) | [`ConcatSettings`] |
+//! | activation | `tabular` | a categorical over options per discrete state ([`TabularActivation`]) | [`TabularActivationSettings`] |
+//! | activation | `softmax` | multinomial logistic regression over features, Newton/IRLS ([`SoftmaxActivation`]) | [`SoftmaxActivationSettings`] |
+//! | termination | `tabular` | a Bernoulli per discrete state ([`TabularTermination`]) | [`TabularTerminationSettings`] |
+//! | termination | `logistic` | logistic regression over features, Newton/IRLS ([`LogisticTermination`]) | [`LogisticTerminationSettings`] |
+//! | termination | `always` | β ≡ 1, terminations disabled (Fig. 7b) ([`FixedTermination`]) | [`AlwaysTerminationSettings`] |
+//! | termination | `constant` | β ≡ p, a fixed termination prior (Fig. 7a) ([`FixedTermination`]) | [`ConstantTerminationSettings`] |
+//! | sub-policy | `categorical` | a state-independent categorical over discrete actions ([`CategoricalSubPolicy`]) | [`CategoricalSettings`] |
+//! | sub-policy | `softmax` | a categorical over discrete actions, logits linear in features ([`SoftmaxSubPolicy`]) | [`SoftmaxSubPolicySettings`] |
+//! | sub-policy | `tabular` | a categorical over discrete actions per discrete state, closed form ([`TabularSubPolicy`]) | [`TabularSubPolicySettings`] |
+//! | sub-policy | `linear_gaussian` | a ~ N(W φ, Σ), full or diagonal Σ, weighted ridge least squares ([`LinearGaussian`]) | [`LinearGaussianSettings`] |
 //!
 //! Each kind's module documents its spec fields, its fit (the equation it maximises), its
 //! parameter vector (what damping mixes) and its `perturb`. Every kind passes the framework's
 //! conformance kit ([`optinf_framework::conformance`]); `tests/conformance.rs` runs it.
 //!
-//! [`register`] adds them to a registry, exactly as a plugin's loader does.
+//! Each kind's settings struct holds the fields of its spec object (besides `"type"` and the
+//! graph link), with the same names and defaults, its saved parameters included; its doc
+//! comments are the descriptions of its JSON Schema. [`register`] adds the kinds to a registry,
+//! exactly as a plugin's loader does; the registry parses each spec object into the kind's
+//! settings and checks them before the factory runs. A Rust program builds a model spec from
+//! them with the typed builder, which writes the JSON the command line reads:
 //!
 //! ```
-//! use optinf_framework::Registry;
-//! let mut registry = Registry::new();
+//! use optinf_components::{
+//!     BiasSettings, LinearGaussianSettings, LogisticTerminationSettings, PolynomialSettings,
+//!     SoftmaxActivationSettings,
+//! };
+//! use optinf_framework::settings::KindSettingsExt;
+//! use optinf_framework::spec::ModelSpec;
+//!
+//! let spec = ModelSpec::builder()
+//!     .options(3)
+//!     .feature("quad", PolynomialSettings::degree(2).on("state"))
+//!     .feature("lin", BiasSettings::default().on("state"))
+//!     .activation(SoftmaxActivationSettings::default().on("quad"))
+//!     .termination(LogisticTerminationSettings { init_prob: 0.2, ..Default::default() }.on("quad"))
+//!     .sub_policy(LinearGaussianSettings::default().on("lin"))
+//!     .build()
+//!     .unwrap();
+//! assert_eq!(spec.termination["init_prob"], 0.2);
+//! assert_eq!(spec.features["quad"]["degree"], 2);
+//!
+//! // The builder runs the settings' checks, with the registry's messages.
+//! let err = ModelSpec::builder()
+//!     .options(3)
+//!     .activation(SoftmaxActivationSettings::l2(-1.0))
+//!     .build()
+//!     .unwrap_err();
+//! assert_eq!(err.to_string(), "activation (kind `softmax`): `l2` -1 must be a finite number ≥ 0");
+//!
+//! let mut registry = optinf_framework::Registry::new();
 //! optinf_components::register(&mut registry).unwrap();
 //! assert!(registry.feature_maps().known().contains(&"polynomial".to_string()));
 //! ```

@@ -2,23 +2,25 @@
 //!
 //! The environments of the paper's experiments and their demonstration policies:
 //!
-//! | kind | what | module |
-//! |---|---|---|
-//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, ALGORITHMS §7.1) | [`pendulum`] |
-//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (ALGORITHMS §7.2) | [`grid`] |
-//! | `grid` | a grid world on any text map | [`grid`] |
+//! | kind | what | module | settings |
+//! |---|---|---|---|
+//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, `docs/algorithms.md` §28) | [`pendulum`] | [`PendulumSettings`] |
+//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (`docs/algorithms.md` §29) | [`grid`] | [`TwoRoomsSettings`], [`CorridorsSettings`], [`ObstaclesSettings`] (each the rules, [`GridSettings`]) |
+//! | `grid` | a grid world on any text map | [`grid`] | [`GridWorldSettings`] |
 //!
-//! [`demos`] holds the demonstration policies and [`demos::record`], which turns their episodes
-//! into a data set; [`grid::value_iteration`] solves a grid world's known model. [`register`]
-//! adds the kinds to a registry, exactly as a plugin would.
+//! [`demos`] holds the demonstration policies ([`PendulumDemoSettings`], [`GridDemoSettings`])
+//! and [`demos::record`], which turns their episodes into a data set;
+//! [`grid::value_iteration`] solves a grid world's known model. [`register`] adds the kinds to a
+//! registry, exactly as a plugin would; the registry parses and checks each environment object
+//! into the kind's settings struct, whose doc comments are the descriptions of its JSON Schema.
 //!
 //! ```
-//! use optinf_envs::{demos, pendulum::Pendulum};
-//! let mut env = Pendulum::default();
+//! use optinf_envs::{demos, Pendulum, PendulumSettings};
+//! let mut env = Pendulum::new(PendulumSettings { steps: 50, ..PendulumSettings::default() }).unwrap();
 //! let mut demo = demos::demonstrator_for(&env, &serde_json::Value::Null).unwrap();
 //! let data = demos::record(&mut env, demo.as_mut(), 2, 7).unwrap();
 //! assert_eq!(data.len(), 2);
-//! assert_eq!(data.trajectories()[0].len(), 100);
+//! assert_eq!(data.trajectories()[0].len(), 50);
 //! ```
 
 pub mod demos;

@@ -1,17 +1,18 @@
-//! Grid worlds of the paper's Sect. 5.2.1 (ALGORITHMS §7.2): [`map`] reads text maps,
-//! [`world`] is the environment, [`value_iteration`] solves the known model.
+//! Grid worlds of the paper's Sect. 5.2.1 (`docs/algorithms.md` §29): [`map`] reads text maps,
+//! [`world`] is the environment, [`value_iteration`] solves the known model, [`kinds`] holds the
+//! settings of the registered kinds.
 //!
 //! Registered kinds:
 //!
-//! | kind | map |
-//! |---|---|
-//! | `two_rooms` | `maps/two_rooms.txt`: a wall with one doorway (McGovern & Barto 2001) |
-//! | `corridors` | `maps/corridors.txt`: two elongated obstacles, then a big room with the goal |
-//! | `obstacles` | `maps/obstacles.txt`: two blocks in the open, no bottleneck states |
-//! | `grid` | any map: `{"map": "path/to/file.txt"}` or `{"map_text": "S..\n..G"}` |
+//! | kind | map | settings |
+//! |---|---|---|
+//! | `two_rooms` | `maps/two_rooms.txt`: a wall with one doorway (McGovern & Barto 2001) | [`TwoRoomsSettings`] |
+//! | `corridors` | `maps/corridors.txt`: two elongated obstacles, then a big room with the goal | [`CorridorsSettings`] |
+//! | `obstacles` | `maps/obstacles.txt`: two blocks in the open, no bottleneck states | [`ObstaclesSettings`] |
+//! | `grid` | any map: `{"map": "path/to/file.txt"}` or `{"map_text": "S..\n..G"}` | [`GridWorldSettings`] |
 //!
-//! Every kind also takes `success_prob` (0.8) and `steps` (500). A `map` path is read relative to
-//! the working directory.
+//! Every kind also takes the rules of [`GridSettings`]: `success_prob` (0.8) and `steps` (500). A
+//! `map` path is read relative to the working directory.
 
 pub mod kinds;
 pub mod map;
