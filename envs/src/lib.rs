@@ -2,23 +2,25 @@
 //!
 //! The environments of the paper's experiments and their demonstration policies:
 //!
-//! | kind | what | module |
-//! |---|---|---|
-//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, ALGORITHMS §7.1) | [`pendulum`] |
-//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (ALGORITHMS §7.2) | [`grid`] |
-//! | `grid` | a grid world on any text map | [`grid`] |
+//! | kind | what | module | settings |
+//! |---|---|---|---|
+//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, `docs/algorithms.md` §28) | [`pendulum`] | [`PendulumSettings`] |
+//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (`docs/algorithms.md` §29) | [`grid`] | [`TwoRoomsSettings`], [`CorridorsSettings`], [`ObstaclesSettings`] (each the rules, [`GridSettings`]) |
+//! | `grid` | a grid world on any text map | [`grid`] | [`GridWorldSettings`] |
 //!
-//! [`demos`] holds the demonstration policies and [`demos::record`], which turns their episodes
-//! into a data set; [`grid::value_iteration`] solves a grid world's known model. [`register`]
-//! adds the kinds to a registry, exactly as a plugin would.
+//! [`demos`] holds the demonstration policies ([`PendulumDemoSettings`], [`GridDemoSettings`])
+//! and [`demos::record`], which turns their episodes into a data set;
+//! [`grid::value_iteration`] solves a grid world's known model. [`register`] adds the kinds to a
+//! registry, exactly as a plugin would; the registry parses and checks each environment object
+//! into the kind's settings struct, whose doc comments are the descriptions of its JSON Schema.
 //!
 //! ```
-//! use optinf_envs::{demos, pendulum::Pendulum};
-//! let mut env = Pendulum::default();
+//! use optinf_envs::{demos, Pendulum, PendulumSettings};
+//! let mut env = Pendulum::new(PendulumSettings { steps: 50, ..PendulumSettings::default() }).unwrap();
 //! let mut demo = demos::demonstrator_for(&env, &serde_json::Value::Null).unwrap();
 //! let data = demos::record(&mut env, demo.as_mut(), 2, 7).unwrap();
 //! assert_eq!(data.len(), 2);
-//! assert_eq!(data.trajectories()[0].len(), 100);
+//! assert_eq!(data.trajectories()[0].len(), 50);
 //! ```
 
 pub mod demos;
@@ -26,27 +28,49 @@ pub mod grid;
 pub mod pendulum;
 
 use optinf_framework::registry::{Origin, Registry};
+use optinf_framework::settings::KindSettings;
 
-pub use demos::{Demonstrator, demonstrator, demonstrator_for, record};
-pub use grid::{GridMap, GridWorld, MapError};
+pub use demos::{
+    Demonstrator, GridDemoSettings, PendulumDemoSettings, demonstrator, demonstrator_for, record,
+};
+pub use grid::{
+    CorridorsSettings, GridMap, GridSettings, GridWorld, GridWorldSettings, MapError,
+    ObstaclesSettings, TwoRoomsSettings,
+};
 pub use pendulum::{Pendulum, PendulumSettings};
 
-/// Registers this crate's environments: `pendulum`, `grid`, `two_rooms`, `corridors`,
-/// `obstacles`.
+/// Registers this crate's environments, each with its settings struct: `pendulum`
+/// ([`PendulumSettings`]), `grid` ([`GridWorldSettings`]), `two_rooms`, `corridors` and
+/// `obstacles` ([`TwoRoomsSettings`], [`CorridorsSettings`], [`ObstaclesSettings`]).
 pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
     let mut r = registry.registrar(Origin::built_in("optinf-envs"));
-    r.environment(
-        pendulum::KIND,
+    r.typed_environment(
         "under-powered pendulum swing-up: 10 kg, 0.5 m, 30 Nm cap, 100 steps at 33 Hz (paper Sect. 5.1)",
-        Pendulum::build,
+        Pendulum::boxed,
     )?;
-    r.environment(
-        grid::GRID_KIND,
+    r.typed_environment(
         "grid world on a text map: {\"map\": \"file.txt\"} or {\"map_text\": \"...\"} (paper Sect. 5.2.1 rules)",
-        GridWorld::factory(grid::GRID_KIND),
+        grid::boxed_grid,
     )?;
-    for (kind, summary, _) in grid::NAMED_MAPS {
-        r.environment(kind, summary, GridWorld::factory(kind))?;
-    }
+    r.typed_environment(
+        summary_of(TwoRoomsSettings::KIND),
+        grid::boxed_named::<TwoRoomsSettings>,
+    )?;
+    r.typed_environment(
+        summary_of(CorridorsSettings::KIND),
+        grid::boxed_named::<CorridorsSettings>,
+    )?;
+    r.typed_environment(
+        summary_of(ObstaclesSettings::KIND),
+        grid::boxed_named::<ObstaclesSettings>,
+    )?;
     Ok(())
+}
+
+/// The summary of a built-in map's kind.
+fn summary_of(kind: &str) -> &'static str {
+    grid::NAMED_MAPS
+        .iter()
+        .find(|(k, _, _)| *k == kind)
+        .map_or("grid world on a built-in map", |(_, summary, _)| *summary)
 }
