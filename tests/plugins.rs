@@ -614,3 +614,53 @@ fn a_spec_names_its_plugin_and_uses_its_kind() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_plugin_kind_brings_its_schema_to_optinf_schema() {
+    let out = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .args(["schema", "--model", "--plugin"])
+        .arg(lib("optinf_plugin_squashed_gaussian"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let schema: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let validator = jsonschema::validator_for(&schema).unwrap();
+    let spec = |sub_policy: Value| {
+        json!({
+            "options": 2,
+            "activation": {"type": "softmax"},
+            "termination": {"type": "logistic"},
+            "sub_policy": sub_policy,
+        })
+    };
+    let good = spec(json!({"type": "bounded/squashed_gaussian", "init_std": 0.5}));
+    let errors: Vec<String> = validator
+        .iter_errors(&good)
+        .map(|e| e.to_string())
+        .collect();
+    assert!(errors.is_empty(), "{errors:?}");
+    // The plugin's own fields are checked: a misspelt one and a negative scale are refused.
+    for bad in [
+        json!({"type": "bounded/squashed_gaussian", "init_sdt": 0.5}),
+        json!({"type": "bounded/squashed_gaussian", "init_std": -1.0}),
+    ] {
+        assert!(
+            !validator.is_valid(&spec(bad.clone())),
+            "{bad} passed the schema"
+        );
+    }
+    // Without the plugin, its kind is accepted by its namespaced name alone.
+    let plain = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .args(["schema", "--model"])
+        .output()
+        .unwrap();
+    let schema: Value = serde_json::from_slice(&plain.stdout).unwrap();
+    let validator = jsonschema::validator_for(&schema).unwrap();
+    assert!(validator.is_valid(&spec(
+        json!({"type": "bounded/squashed_gaussian", "init_sdt": 0.5})
+    )));
+}

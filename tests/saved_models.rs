@@ -21,7 +21,15 @@ fn check(model: &str, data: &str, name: &str) {
     let _ = std::fs::remove_file(&out);
     let run = Command::new(env!("CARGO_BIN_EXE_optinf"))
         .current_dir(&fixtures)
-        .args(["score", "--model", model, "--data", data, "--segment", "--posteriors"])
+        .args([
+            "score",
+            "--model",
+            model,
+            "--data",
+            data,
+            "--segment",
+            "--posteriors",
+        ])
         .arg(&out)
         .output()
         .unwrap();
@@ -31,10 +39,17 @@ fn check(model: &str, data: &str, name: &str) {
         String::from_utf8_lossy(&run.stderr)
     );
     let table = std::fs::read_to_string(fixtures.join(format!("{name}-score.txt"))).unwrap();
-    assert_eq!(String::from_utf8_lossy(&run.stdout), table, "{name}: the score table");
+    assert_eq!(
+        String::from_utf8_lossy(&run.stdout),
+        table,
+        "{name}: the score table"
+    );
     let want = std::fs::read(fixtures.join(format!("{name}-posteriors.json"))).unwrap();
     let got = std::fs::read(&out).unwrap();
-    assert!(got == want, "{name}: the posteriors differ from the saved ones");
+    assert!(
+        got == want,
+        "{name}: the posteriors differ from the saved ones"
+    );
     let _ = std::fs::remove_file(&out);
 }
 

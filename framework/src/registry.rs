@@ -577,8 +577,19 @@ impl Registrar<'_> {
     /// Attaches a JSON Schema to a kind registered through this registrar (`kind` without the
     /// namespace), e.g. one a plugin declares for its own kind. `family` is a family's name
     /// (`feature map`, `activation`, `termination`, `sub_policy`, `environment`, `weighter`).
-    pub fn schema(&mut self, family: &str, kind: &str, schema: Value) -> Result<(), RegistryError> {
+    pub fn schema(
+        &mut self,
+        family: &str,
+        kind: &str,
+        mut schema: Value,
+    ) -> Result<(), RegistryError> {
         let name = self.full_name(kind)?;
+        let link = match family {
+            "feature map" => Some("input"),
+            "activation" | "termination" | "sub_policy" => Some("features"),
+            _ => None,
+        };
+        crate::settings::with_type_and_link(&mut schema, &name, link);
         let r = &mut *self.registry;
         match family {
             "feature map" => r.feature_maps.set_schema(&name, schema),

@@ -254,12 +254,13 @@ pub fn with_type_and_link(schema: &mut Value, kind: &str, link: Option<&str>) {
         .as_object_mut()
         .map(std::mem::take)
         .unwrap_or_default();
-    let mut with_type = Map::new();
+    // The kind's own fields, then its `type` and link (replacing any earlier ones: a plugin's
+    // schema is made before the host adds the namespace).
+    let mut with_type = properties;
     with_type.insert("type".into(), json!({"const": kind}));
     if let Some(link) = link {
         with_type.insert(link.into(), link_schema(link));
     }
-    with_type.extend(properties);
     object.insert("properties".into(), Value::Object(with_type));
     let required = object.entry("required").or_insert_with(|| json!([]));
     if let Value::Array(list) = required

@@ -86,6 +86,9 @@ pub struct DeclaredKind {
     pub factory: Factory,
     /// The sample for the conformance kit.
     pub sample: Sample,
+    /// The JSON Schema of the kind's spec object (see [`PluginDeclaration::settings`]), if the
+    /// plugin publishes one; `optinf schema --plugin` includes it.
+    pub schema: Option<Value>,
 }
 
 /// What a plugin offers.
@@ -143,7 +146,18 @@ impl PluginDeclaration {
             summary: summary.to_string(),
             factory,
             sample: Sample { params, context },
+            schema: None,
         });
+        self
+    }
+
+    /// Publishes the JSON Schema of the kind declared last, from its settings struct (the same
+    /// struct its factory parses with `Params::parse`), so that editors check its spec objects.
+    /// The schema's `"type"` is set to the namespaced kind when the host registers it.
+    pub fn settings<S: crate::settings::KindSettings>(mut self) -> Self {
+        if let Some(k) = self.kinds.last_mut() {
+            k.schema = Some(crate::settings::object_schema::<S>());
+        }
         self
     }
 
@@ -318,6 +332,7 @@ impl PluginDeclaration {
             path: "(in-process)".into(),
         });
         for k in &self.kinds {
+            let family = family_name(k.factory.family());
             match &k.factory {
                 Factory::FeatureMap(f) => r.feature_map(&k.kind, &k.summary, forward(f))?,
                 Factory::Activation(f) => r.activation(&k.kind, &k.summary, forward(f))?,
@@ -325,6 +340,9 @@ impl PluginDeclaration {
                 Factory::SubPolicy(f) => r.sub_policy(&k.kind, &k.summary, forward(f))?,
                 Factory::Environment(f) => r.environment(&k.kind, &k.summary, forward(f))?,
                 Factory::Weighter(f) => r.weighter(&k.kind, &k.summary, forward(f))?,
+            }
+            if let Some(schema) = &k.schema {
+                r.schema(family, &k.kind, schema.clone())?;
             }
         }
         Ok(())
@@ -341,6 +359,7 @@ impl PluginDeclaration {
                 "kind": k.kind,
                 "summary": k.summary,
                 "sample": k.sample,
+                "schema": k.schema,
             })).collect::<Vec<_>>(),
         })
     }

@@ -25,8 +25,10 @@ use optinf_framework::plugin::PluginDeclaration;
 use optinf_framework::rand::Rng;
 use optinf_framework::rand_distr::{Distribution, StandardNormal};
 use optinf_framework::registry::Params;
-use optinf_framework::serde::Deserialize;
+use optinf_framework::schemars::JsonSchema;
+use optinf_framework::serde::{Deserialize, Serialize};
 use optinf_framework::serde_json::{Value, json};
+use optinf_framework::settings::{KindSettings, family};
 use optinf_framework::space::Space;
 
 const PLACE: &str = "bounded/squashed_gaussian";
@@ -43,23 +45,41 @@ pub struct SquashedGaussian {
     ridge: f64,
 }
 
-#[derive(Deserialize)]
+/// The spec fields of `bounded/squashed_gaussian`. The same struct parses a spec object and
+/// gives the kind's JSON Schema (published with `PluginDeclaration::settings`).
+#[derive(Serialize, Deserialize, JsonSchema)]
 #[serde(crate = "optinf_framework::serde", deny_unknown_fields)]
-struct Settings {
+#[schemars(crate = "optinf_framework::schemars")]
+pub struct Settings {
+    /// Lower bounds of the actions (default: the action space's).
     #[serde(default)]
     low: Option<Vec<f64>>,
+    /// Upper bounds of the actions (default: the action space's).
     #[serde(default)]
     high: Option<Vec<f64>>,
+    /// Initial standard deviation of the pre-squash Gaussian.
     #[serde(default = "one")]
+    #[schemars(range(min = 0.0))]
     init_std: f64,
+    /// Floor of the fitted standard deviation.
     #[serde(default = "default_min_std")]
+    #[schemars(range(min = 0.0))]
     min_std: f64,
+    /// Ridge term of the weighted least-squares fit.
     #[serde(default = "default_ridge")]
+    #[schemars(range(min = 0.0))]
     ridge: f64,
-    #[serde(default)]
+    /// Saved weights (one row per action dimension).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     weights: Option<Vec<Vec<f64>>>,
-    #[serde(default)]
+    /// Saved standard deviations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     std: Option<Vec<f64>>,
+}
+
+impl KindSettings for Settings {
+    type Family = family::SubPolicy;
+    const KIND: &'static str = "squashed_gaussian";
 }
 
 fn one() -> f64 {
@@ -383,6 +403,7 @@ pub fn declare() -> PluginDeclaration {
         Space::boxed(vec![-1.0, -1.0], vec![1.0, 1.0]),
         Space::boxed(vec![-2.0], vec![3.0]),
     )
+    .settings::<Settings>()
 }
 
 optinf_framework::export_plugin!(declare);

@@ -43,6 +43,9 @@ pub struct PluginKind {
     pub sample_params: Value,
     /// The sample context (JSON of the family's context type).
     pub sample_context: Value,
+    /// The JSON Schema of the kind's spec object, if the plugin publishes one (a plugin built
+    /// before schemas existed has none).
+    pub schema: Option<Value>,
 }
 
 /// A loaded plugin.
@@ -239,6 +242,7 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<LoadedPlugin>
                     summary: k["summary"].as_str().unwrap_or_default().to_string(),
                     sample_params: k["sample"]["params"].clone(),
                     sample_context: k["sample"]["context"].clone(),
+                    schema: k.get("schema").filter(|s| s.is_object()).cloned(),
                 });
             }
             let info = LoadedPlugin {
@@ -310,6 +314,9 @@ fn register(
             _ => r.weighter(&local, &k.summary, move |p, c| {
                 Ok(Box::new(ForeignWeighter(spec.create(p, c)?)))
             })?,
+        }
+        if let Some(schema) = &k.schema {
+            r.schema(k.family, &local, schema.clone())?;
         }
     }
     Ok(())
