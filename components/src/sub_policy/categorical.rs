@@ -12,7 +12,7 @@ use optinf_framework::component::{
 };
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
-use optinf_framework::policy::sample_index;
+use optinf_framework::rng::sample_index;
 use optinf_framework::space::Space;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};

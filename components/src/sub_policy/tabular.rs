@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector};
 use optinf_framework::component::{ComponentContext, FitReport, SampleWeights, SubPolicy};
 use optinf_framework::data::{Action, Actions};
 use optinf_framework::error::{Error, Result, SpecError};
-use optinf_framework::policy::sample_index;
+use optinf_framework::rng::sample_index;
 use optinf_framework::space::Space;
 use rand::Rng;
 
