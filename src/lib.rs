@@ -4,6 +4,31 @@
 //! Peters, Neumann 2016): the library. It re-exports the workspace's crates, builds and fits
 //! models from typed specs with every built-in kind ([`build`], [`fit`]), and runs experiment
 //! specs into run folders ([`experiment`]). The `optinf` program is the crate `optinf-cli`.
+//!
+//! The paper's pendulum imitation (Sect. 5.1) from Rust, with typed settings and no JSON:
+//!
+//! ```
+//! use optinf::prelude::*;
+//!
+//! let physics = PendulumSettings::default();
+//! let mut pendulum = Pendulum::new(physics.clone())?;
+//! let mut expert = PendulumDemonstrator::new(&physics, PendulumDemoSettings::default())?;
+//! let demonstrations = record(&mut pendulum, &mut expert, 5, 0)?;
+//! let spec = ModelSpec::builder()
+//!     .options(3)
+//!     .feature("quad", PolynomialSettings::degree(2).on("state"))
+//!     .feature("lin", BiasSettings::default().on("state"))
+//!     .activation(SoftmaxActivationSettings::default().on("quad"))
+//!     .termination(LogisticTerminationSettings::init_prob(0.5).on("quad"))
+//!     .sub_policy(LinearGaussianSettings::default().on("lin"))
+//!     .build()?;
+//! let fitted = optinf::fit(&spec, &demonstrations)?;
+//! let ll: Vec<f64> = fitted.outcome.history.iter().map(|r| r.log_likelihood).collect();
+//! assert!(ll.windows(2).all(|w| w[1] >= w[0] - 1e-9 * w[0].abs())); // EM never descends
+//! # Ok::<(), optinf::framework::Error>(())
+//! ```
+//!
+//! [`experiment::Experiment`] runs a whole experiment spec the same way the program does.
 
 pub use optinf_baselines as baselines;
 pub use optinf_components as components;
@@ -87,6 +112,20 @@ pub fn resolve_plugins_in(
             }
         })
         .collect()
+}
+
+/// What a program that builds and fits option models usually needs: the typed spec builder, the
+/// built-in kinds' settings, the data types, the environments and their demonstrators.
+pub mod prelude {
+    pub use optinf_components::*;
+    pub use optinf_envs::{
+        GridDemoSettings, GridDemonstrator, GridWorld, GridWorldSettings, Pendulum,
+        PendulumDemoSettings, PendulumDemonstrator, PendulumSettings, record,
+    };
+    pub use optinf_framework::em::{EmObserver, EmOutcome, Every, IterationReport};
+    pub use optinf_framework::settings::KindSettingsExt;
+    pub use optinf_framework::spec::{EmSpec, InitSpec, ModelSpec};
+    pub use optinf_framework::{Dataset, Environment, OptionModel, Space, Trajectory};
 }
 
 pub mod experiment;

@@ -31,7 +31,8 @@ use optinf_framework::registry::{Origin, Registry};
 use optinf_framework::settings::KindSettings;
 
 pub use demos::{
-    Demonstrator, GridDemoSettings, PendulumDemoSettings, demonstrator, demonstrator_for, record,
+    Demonstrator, GridDemoSettings, GridDemonstrator, PendulumDemoSettings, PendulumDemonstrator,
+    demonstrator, demonstrator_for, record,
 };
 pub use grid::{
     CorridorsSettings, GridMap, GridSettings, GridWorld, GridWorldSettings, MapError,

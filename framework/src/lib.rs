@@ -21,11 +21,27 @@
 //! It depends on none of the other optinf crates: components, environments and learners register
 //! themselves through [`registry::Registry`], exactly as plugins do.
 //!
+//! The E-step on its own: component tables for K = 2 options over T = 3 steps (activation
+//! η_t(o), termination β_t(o), sub-policy log-likelihood log ℓ_t(o)), the structured
+//! forward–backward recursion, and the posteriors it gives:
+//!
 //! ```
-//! use optinf_framework::space::Space;
-//! let s: Space = serde_json::from_str(r#"{"type": "discrete", "n": 4}"#).unwrap();
-//! assert_eq!(s.dim(), 1);
+//! use optinf_framework::em::{OptionTables, forward_backward};
+//! let (t, k) = (3, 2);
+//! let log_lik = vec![-1.0, -3.0, -1.2, -2.5, -4.0, -0.5]; // log π(a_t | s_t, o), step-major
+//! let activation = vec![0.5; t * k]; // π(o | s_t)
+//! let termination = vec![0.1; t * k]; // π(b_t = 1 | s_t, o_{t-1} = o); row 0 unused (b_1 = 1)
+//! let tables = OptionTables::new(t, k, log_lik, activation, termination)?;
+//! let posterior = forward_backward(tables.as_ref())?;
+//! let p: f64 = (0..k).map(|o| posterior.option_marginal(2, o)).sum();
+//! assert!((p - 1.0).abs() < 1e-12); // p(o_3 | τ) sums to one
+//! assert!(posterior.option_marginal(2, 1) > 0.5); // option 1 explains the last action best
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! The typed builder of a model spec is [`spec::ModelSpec::builder`]; the kinds' settings
+//! structs that it takes live in the kind crates (`optinf-components`, `optinf-envs`,
+//! `optinf-rl`), which implement [`settings::KindSettings`].
 
 // The modules form layers that point one way; `tests/layers.rs` lists them, lowest first, and
 // fails on any use of a higher layer (so there is no cycle). The core (always compiled) is what
