@@ -175,6 +175,23 @@ impl<'p> RunDriver<'p> {
         Ok(())
     }
 
+    /// One summary per variant of the plan, in plan order, from the jobs of that variant.
+    fn per_variant<J, V>(
+        &self,
+        jobs: &[J],
+        variant_of: impl Fn(&J) -> &String,
+        summarize: impl Fn(&str, &[&J]) -> V,
+    ) -> Vec<V> {
+        self.prepared
+            .variants
+            .iter()
+            .map(|v| {
+                let js: Vec<&J> = jobs.iter().filter(|j| *variant_of(j) == v.name).collect();
+                summarize(&v.name, &js)
+            })
+            .collect()
+    }
+
     fn imitation_outputs(&self, records: &[JobRecord]) -> Result<Outputs> {
         let results: Vec<&ImitationRecord> = records
             .iter()
@@ -194,16 +211,8 @@ impl<'p> RunDriver<'p> {
             }
         }
         let summaries: Vec<JobSummary> = results.iter().map(|r| r.summary()).collect();
-        let variants: Vec<VariantSummary> = self
-            .prepared
-            .variants
-            .iter()
-            .map(|v| {
-                let js: Vec<&JobSummary> =
-                    summaries.iter().filter(|j| j.variant == v.name).collect();
-                report::summarize(&v.name, &js)
-            })
-            .collect();
+        let variants: Vec<VariantSummary> =
+            self.per_variant(&summaries, |j| &j.variant, report::summarize);
         let md = report::markdown(&variants, &summaries);
         Ok((
             lines,
@@ -226,16 +235,8 @@ impl<'p> RunDriver<'p> {
             self.write_model_and_rollouts(&r.variant, r.seed, &r.model, r.rollouts.as_ref())?;
         }
         let summaries: Vec<RlJobSummary> = results.iter().map(|r| r.summary()).collect();
-        let variants: Vec<report::RlVariantSummary> = self
-            .prepared
-            .variants
-            .iter()
-            .map(|v| {
-                let js: Vec<&RlJobSummary> =
-                    summaries.iter().filter(|j| j.variant == v.name).collect();
-                report::summarize_rl(&v.name, &js)
-            })
-            .collect();
+        let variants: Vec<report::RlVariantSummary> =
+            self.per_variant(&summaries, |j| &j.variant, report::summarize_rl);
         let md = report::markdown_rl(&variants, &summaries);
         Ok((
             lines,
