@@ -49,6 +49,7 @@ fn built() -> &'static PathBuf {
             "optinf-test-plugin-unnamed",
             "optinf-test-plugin-panicking-declaration",
             "optinf-test-plugin-linear-gaussian",
+            "optinf-test-plugin-planted",
         ] {
             cmd.args(["-p", p]);
         }
@@ -663,4 +664,54 @@ fn a_plugin_kind_brings_its_schema_to_optinf_schema() {
     assert!(validator.is_valid(&spec(
         json!({"type": "bounded/squashed_gaussian", "init_sdt": 0.5})
     )));
+}
+
+#[test]
+fn plugin_check_catches_every_planted_bug_and_survives_a_crash_and_a_hang() {
+    let out = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .args(["plugin", "check", "--timeout", "20"])
+        .arg(lib("optinf_test_plugin_planted"))
+        .output()
+        .unwrap();
+    // The host lived on: a table, a summary line and a typed error, not a crash.
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("sha256 "), "{table}");
+    for (kind, check, text) in [
+        (
+            "planted/one_row",
+            "one_row_fit",
+            "fit on a batch of one row panicked",
+        ),
+        ("planted/nan_scale", "zero_weights_on_some_rows", "NaN"),
+        (
+            "planted/overshoot",
+            "generalised_em",
+            "lowered the objective",
+        ),
+        // Through the boundary the host refuses NaN parameters as soon as the object exists.
+        (
+            "planted/nan_parameters",
+            "builds",
+            "parameters() then gave parameter 2 = NaN",
+        ),
+        ("planted/segfault", "runs", "SIGSEGV"),
+        ("planted/hang", "runs", "timed out after 20 s"),
+    ] {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(kind) && l.contains(&format!(" {check} ")))
+            .unwrap_or_else(|| panic!("no `{check}` line for {kind} in\n{table}"));
+        assert!(
+            line.contains("FAIL") && line.contains(text),
+            "{kind}: {line:?} should fail mentioning {text:?}"
+        );
+    }
+    assert!(table.contains("while calling `log_prob`"), "{table}");
+    assert!(table.contains("while calling `fit`"), "{table}");
 }

@@ -129,10 +129,26 @@ enum Command {
 #[derive(Debug, Subcommand)]
 enum PluginCommand {
     /// Run the conformance kit on every kind a plugin offers, through the plugin boundary; exits
-    /// non-zero on any failure.
+    /// non-zero on any failure. Each kind is checked in a child process, so a plugin that
+    /// crashes or hangs is a failed check naming the signal or the timeout.
     Check {
         /// The plugin library (.so / .dylib / .dll).
         path: PathBuf,
+        /// Seconds one kind's checks may take before they count as hung.
+        #[arg(long, default_value_t = 300.0)]
+        timeout: f64,
+        /// Check in this process (no crash isolation: a crashing plugin ends the program).
+        #[arg(long)]
+        in_process: bool,
+    },
+    /// (internal) The child process of `plugin check`: lists the plugin, or checks one kind.
+    #[command(hide = true)]
+    Child {
+        /// The plugin library.
+        path: PathBuf,
+        /// The kind to check (namespaced); without it, list the plugin.
+        #[arg(long)]
+        kind: Option<String>,
     },
 }
 
@@ -169,8 +185,16 @@ pub fn run(cli: Cli) -> Result<(), Error> {
         ),
         Command::List => list::run(&cli.plugins),
         Command::Plugin {
-            command: PluginCommand::Check { path },
-        } => run::check_plugin(&path),
+            command:
+                PluginCommand::Check {
+                    path,
+                    timeout,
+                    in_process,
+                },
+        } => run::check_plugin(&path, timeout, in_process),
+        Command::Plugin {
+            command: PluginCommand::Child { path, kind },
+        } => run::plugin_child(&path, kind.as_deref()),
         Command::Bench {
             json,
             quick,

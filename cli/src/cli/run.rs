@@ -80,10 +80,36 @@ pub fn run(
     Ok(())
 }
 
-/// `optinf plugin check PATH`: the conformance kit on every kind of a plugin; an error (exit 1)
-/// when any check fails.
-pub fn check_plugin(path: &Path) -> Result<(), Error> {
-    let check = optinf::plugin_check::check_plugin(path)?;
+/// `optinf plugin check PATH`: the conformance kit on every kind of a plugin, each kind in a
+/// child process of this program (unless `in_process`); an error (exit 1) when any check fails.
+pub fn check_plugin(path: &Path, timeout: f64, in_process: bool) -> Result<(), Error> {
+    if !(timeout.is_finite() && timeout > 0.0) {
+        return Err(Error::input(
+            "--timeout",
+            format!("{timeout} is not a number of seconds > 0"),
+        ));
+    }
+    let check = if in_process {
+        optinf::plugin_check::check_plugin(path)?
+    } else {
+        let program = std::env::current_exe()
+            .map_err(|e| Error::input("plugin check", format!("cannot find this program: {e}")))?;
+        let child = |kind: Option<&str>| {
+            let mut cmd = std::process::Command::new(&program);
+            cmd.args(["plugin", "child"]).arg(path);
+            if let Some(k) = kind {
+                cmd.args(["--kind", k]);
+            }
+            cmd
+        };
+        optinf::plugin_check::check_plugin_isolated(
+            path,
+            &optinf::plugin_check::Isolation {
+                child: &child,
+                timeout: std::time::Duration::from_secs_f64(timeout),
+            },
+        )?
+    };
     print!("{}", check.table());
     if check.passed() {
         Ok(())
@@ -100,5 +126,15 @@ pub fn redraw(folder: &Path) -> Result<(), Error> {
     for p in plot(folder)? {
         println!("plot: {}", p.display());
     }
+    Ok(())
+}
+
+/// `optinf plugin child PATH [--kind KIND]`: the child side of `plugin check` (hidden).
+pub fn plugin_child(path: &Path, kind: Option<&str>) -> Result<(), Error> {
+    let text = match kind {
+        None => optinf::plugin_check::child_listing(path)?,
+        Some(k) => optinf::plugin_check::child_check(path, k)?,
+    };
+    println!("{text}");
     Ok(())
 }

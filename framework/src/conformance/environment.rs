@@ -56,7 +56,7 @@ use std::fmt;
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
 
-use super::guard::{catch_quietly, caught_message};
+use super::guard::{catch_quietly, caught_message, progress};
 use crate::data::Action;
 use crate::env::{Environment, Step};
 use crate::rng::{ChaCha8Rng, seeded, streams};
@@ -154,6 +154,7 @@ pub fn check_environment(
     let checks = checks
         .into_iter()
         .map(|(name, check)| {
+            progress("check", name);
             let outcome = catch_quietly(|| check(env_factory, seed))
                 .unwrap_or_else(|payload| Err(format!("panicked: {}", caught_message(payload))));
             match outcome {
@@ -177,6 +178,7 @@ type CheckFn = fn(Factory<'_>, u64) -> Result<String, String>;
 
 /// Runs `f`, turning a panic into an error that names `what`.
 fn guarded<T>(what: &str, f: impl FnOnce() -> T) -> Result<T, String> {
+    progress("call", what);
     catch_quietly(f)
         .map_err(|p| format!("{what} panicked: {}; expected no panic", caught_message(p)))
 }

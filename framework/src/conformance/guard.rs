@@ -16,6 +16,7 @@ use std::any::Any;
 use std::cell::{Cell, RefCell};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Once;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::report::ConformanceReport;
 
@@ -24,6 +25,48 @@ thread_local! {
     static GUARDED: Cell<usize> = const { Cell::new(0) };
     /// Where the last panic caught on this thread happened.
     static PANIC_AT: RefCell<Option<String>> = const { RefCell::new(None) };
+}
+
+/// Whether the kit names each check and each call into the code under test on stderr.
+static PROGRESS: AtomicBool = AtomicBool::new(false);
+
+/// The prefix of the kit's progress lines on stderr: `optinf-kit: check <name>` before each
+/// check and `optinf-kit: call <method>` before each call into the code under test.
+pub const PROGRESS_PREFIX: &str = "optinf-kit: ";
+
+/// Has the kit write a progress line on stderr before each check and before each call into the
+/// code under test (a call is written when it differs from the one before on this thread). A
+/// parent process that runs the kit in a child, for crash isolation, reads the last lines to say
+/// in which check and which method a crash or a hang happened.
+pub fn report_progress_on_stderr(on: bool) {
+    PROGRESS.store(on, Ordering::SeqCst);
+}
+
+thread_local! {
+    /// The last call this thread wrote as progress.
+    static LAST_CALL: RefCell<String> = const { RefCell::new(String::new()) };
+}
+
+/// Writes a progress line (see [`report_progress_on_stderr`]).
+pub(crate) fn progress(stage: &str, name: &str) {
+    if !PROGRESS.load(Ordering::Relaxed) {
+        return;
+    }
+    if stage == "call" {
+        let repeated = LAST_CALL.with(|l| {
+            let same = *l.borrow() == name;
+            if !same {
+                *l.borrow_mut() = name.to_string();
+            }
+            same
+        });
+        if repeated {
+            return;
+        }
+    } else {
+        LAST_CALL.with(|l| l.borrow_mut().clear());
+    }
+    eprintln!("{PROGRESS_PREFIX}{stage} {name}");
 }
 
 /// Installs, once per process, the hook described in the module docs.
@@ -76,6 +119,7 @@ pub(crate) fn caught_message(payload: Box<dyn Any + Send>) -> String {
 
 /// Runs `f`, turning a panic into `Err("{what} panicked (...); it must return an error instead")`.
 pub(crate) fn guard<T>(what: &str, f: impl FnOnce() -> T) -> Result<T, String> {
+    progress("call", what);
     catch_quietly(f).map_err(|p| {
         format!(
             "{what} panicked ({}); it must return an error instead",
@@ -111,6 +155,7 @@ pub(crate) fn run(
     name: &str,
     f: impl FnOnce() -> Result<String, String>,
 ) {
+    progress("check", name);
     let outcome = match catch_quietly(f) {
         Ok(r) => r,
         Err(p) => Err(format!("the check panicked: {}", caught_message(p))),

@@ -12,6 +12,7 @@
 pub mod component;
 pub mod environment;
 pub(crate) mod guard;
+pub mod isolation;
 pub mod plugin;
 pub mod report;
 pub mod stats;
@@ -23,5 +24,6 @@ pub use component::{
     check_termination_with, component_context, feature_context, random_rows,
 };
 pub use environment::{EnvironmentCheck, EnvironmentReport, check_environment};
+pub use guard::{PROGRESS_PREFIX, report_progress_on_stderr};
 pub use report::{Check, ConformanceReport};
 pub use weighter::{WeighterCheck, WeighterReport, check_registered_weighter, check_weighter};

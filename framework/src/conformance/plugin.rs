@@ -231,11 +231,20 @@ pub fn check_kinds(
 /// Registers a declaration in-process and runs the kit on every kind with its sample (weighters
 /// against a [`StandInModel`]): the test a plugin author puts in the plugin's own `cargo test`.
 pub fn check_declaration(declaration: &PluginDeclaration) -> Result<Vec<ConformanceReport>> {
+    check_declaration_kinds(declaration, None)
+}
+
+/// [`check_declaration`] of one kind (namespaced), or of every kind for `None`.
+pub fn check_declaration_kinds(
+    declaration: &PluginDeclaration,
+    only: Option<&str>,
+) -> Result<Vec<ConformanceReport>> {
     let mut registry = Registry::new();
     declaration.register(&mut registry)?;
     let kinds: Vec<KindSample> = declaration
         .kinds()
         .iter()
+        .filter(|k| only.is_none_or(|o| o == format!("{}/{}", declaration.name(), k.kind)))
         .map(|k| KindSample {
             family: k.factory.family(),
             kind: format!("{}/{}", declaration.name(), k.kind),

@@ -4,7 +4,7 @@
 use std::fmt;
 
 /// One named check.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Check {
     /// A stable snake_case name, e.g. `rows_sum_to_one`.
     pub name: String,
@@ -15,7 +15,7 @@ pub struct Check {
 }
 
 /// The checks run on one subject (a component kind with a sample spec, an environment, ...).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ConformanceReport {
     /// What was checked, e.g. `sub_policy kind \`linear_gaussian\``.
     pub subject: String,

@@ -24,7 +24,7 @@ use std::fmt;
 
 use serde_json::Value;
 
-use super::guard::{catch_quietly, caught_message};
+use super::guard::{catch_quietly, caught_message, progress};
 use crate::data::{Dataset, Trajectory};
 use crate::error::Result;
 use crate::registry::{Registry, WeighterContext};
@@ -105,6 +105,7 @@ fn call(
     seed: u64,
 ) -> std::result::Result<Result<RlWeights>, String> {
     let mut rng = seeded(seed, WEIGHTER_STREAM);
+    progress("call", "weights");
     catch_quietly(|| w.weights(batch, model, &mut rng)).map_err(caught_message)
 }
 

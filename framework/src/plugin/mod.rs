@@ -31,7 +31,7 @@ pub use crate::error::PluginError;
 pub use abi::ABI_VERSION;
 pub use declare::{DeclaredKind, Factory, PluginDeclaration, Sample, family_name};
 #[cfg(feature = "host")]
-pub use host::{LoadedPlugin, PluginKind, load_plugin, loaded_plugins};
+pub use host::{LoadedPlugin, PluginKind, file_sha256, load_plugin, loaded_plugins};
 
 /// Exports a plugin: generates the two entry points a host looks for, from a function
 /// `fn() -> PluginDeclaration`.

@@ -40,6 +40,14 @@ pub(super) fn em_input_checks<F: FamilyKit>(
         match guard("fit on a batch of one row", || {
             F::fit(&mut c, &x1, &d1, SampleWeights::new(&w1))
         })? {
+            // A panic that a plugin boundary caught and turned into an error is still a panic.
+            Err(crate::Error::Plugin(p))
+                if matches!(*p, crate::error::PluginError::Panic { .. }) =>
+            {
+                Err(format!(
+                    "fit on a batch of one row panicked ({p}); it must return an error instead"
+                ))
+            }
             Err(e) => Ok(format!(
                 "{what} returns an error, as it may (EM reports it): {e}"
             )),

@@ -66,6 +66,36 @@ pub(super) fn learned_checks<F: FamilyKit>(
         Ok("a perturbed and fitted component, saved by to_spec as JSON text and built again, gives bit-identical parameters and outputs".into())
     });
 
+    run(report, "parameters_finite", || {
+        let fresh = f.build(kit.params)?;
+        let stages = [
+            ("as built from the sample spec", F::parameters(&*fresh)),
+            (
+                "after perturb",
+                F::parameters(&*perturbed(f, stream::PERTURB)?),
+            ),
+            ("after fit", F::parameters(&*fitted(f, need()?)?)),
+        ];
+        for (stage, p) in &stages {
+            if let Some(i) = p.iter().position(|v| !v.is_finite()) {
+                return Err(format!(
+                    "parameters() gives parameter {i} = {} (of {}) {stage}; every parameter must be finite — damping mixes them, a saved model stores them — so check `parameters`{}",
+                    p[i],
+                    p.len(),
+                    if stage.starts_with("as built") {
+                        ""
+                    } else {
+                        " and the method before it"
+                    }
+                ));
+            }
+        }
+        Ok(format!(
+            "parameters() is finite as built, after perturb and after fit ({} parameters)",
+            stages[0].1.len()
+        ))
+    });
+
     run(report, "parameters_round_trip", || {
         let train = need()?;
         let mut c = fitted(f, train)?;

@@ -32,6 +32,7 @@
 //! | `sampling_agrees_with_density` | sub-policy | discrete: Pearson χ² of draws against `exp(log_prob)` below the 1 − 1e-6 quantile, probabilities sum to 1, `mean_action` is the most probable action; continuous: sample mean equals `mean_action`, Stein's identities E[∇ log p] = 0 and E[(a − μ)_j ∂_k log p] = −δ_jk hold, and the density integrates to 1 (importance sampling), each within 5 standard errors |
 //! | `batch_consistency` | all | a batch gives the same outputs as its rows one at a time (relative 1e-9) |
 //! | `spec_round_trip` | all | build → perturb → fit → `to_spec` → JSON text → build gives bit-identical outputs and parameters |
+//! | `parameters_finite` | learned | `parameters()` has no NaN or ±∞ as built from the sample spec, after `perturb` and after `fit` (the message names the stage and the index) |
 //! | `parameters_round_trip` | learned | `set_parameters(parameters())` changes no output bit; a vector of the wrong length is an error |
 //! | `damping_mixture` | learned | the convex mixture ½ p_fresh + ½ p_fitted is accepted and gives valid outputs |
 //! | `zero_weights` | learned | a fit with every weight zero returns `Ok` and changes no parameter and no output bit |

@@ -193,6 +193,12 @@ impl SubPolicy for ForeignSubPolicy {
             ..Args::empty()
         };
         let r = self.0.call(method::MEAN_ACTION, &args, "mean_action")?;
+        if r.floats.iter().any(|v| !v.is_finite()) {
+            return Err(self.0.bad(
+                "mean_action",
+                format!("an action with a non-finite value: {:?}", r.floats),
+            ));
+        }
         Ok(action_of(&r))
     }
     fn fit(

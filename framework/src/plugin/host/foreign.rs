@@ -95,17 +95,23 @@ impl ForeignSpec {
         }
         let handle = NonNull::new(handle)
             .ok_or_else(|| failed(abi::STATUS_ERROR, "it returned no object".into()))?;
-        Ok(Foreign {
+        let object = Foreign {
+            family: self.family,
             api: self.api,
             handle,
             plugin: self.plugin.clone(),
             kind: self.kind.clone(),
-        })
+        };
+        if object.is_parametric() {
+            object.check_parameters("create")?;
+        }
+        Ok(object)
     }
 }
 
 /// A foreign object: the plugin's table, the handle, and names for error messages.
 pub(super) struct Foreign {
+    family: u32,
     api: &'static PluginApi,
     handle: NonNull<c_void>,
     /// The plugin's name.
@@ -230,10 +236,38 @@ impl Foreign {
         self.json(method::TO_SPEC, "to_spec").unwrap_or(Value::Null)
     }
 
+    /// Whether the object is a learned component (activation, termination, sub-policy), whose
+    /// parameters the host checks after every call that may change them.
+    fn is_parametric(&self) -> bool {
+        matches!(
+            self.family,
+            abi::family::ACTIVATION | abi::family::TERMINATION | abi::family::SUB_POLICY
+        )
+    }
+
     pub(super) fn parameters(&self) -> Vec<f64> {
         self.call(method::PARAMETERS, &Args::empty(), "parameters")
             .map(|r| r.floats)
             .unwrap_or_default()
+    }
+
+    /// Refuses parameters that are not all finite after `after` (the call that produced them),
+    /// naming the plugin, the kind and that call. Every call that can change a component's
+    /// parameters (`create`, `set_parameters`, `perturb`, `fit`) is followed by this check, so
+    /// NaN or ∞ never reaches damping, a saved model or the next E-step.
+    fn check_parameters(&self, after: &str) -> Result<()> {
+        let r = self.call(method::PARAMETERS, &Args::empty(), "parameters")?;
+        match r.floats.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(i) => Err(self.bad(
+                after,
+                format!(
+                    "parameters() then gave parameter {i} = {} (of {}); a component's parameters must stay finite — check `{after}`",
+                    r.floats[i],
+                    r.floats.len()
+                ),
+            )),
+        }
     }
 
     pub(super) fn set_parameters(&mut self, p: &[f64]) -> Result<()> {
@@ -241,8 +275,8 @@ impl Foreign {
             floats: Floats::of(p),
             ..Args::empty()
         };
-        self.call_mut(method::SET_PARAMETERS, &args, "set_parameters")
-            .map(|_| ())
+        self.call_mut(method::SET_PARAMETERS, &args, "set_parameters")?;
+        self.check_parameters("set_parameters")
     }
 
     pub(super) fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
@@ -251,14 +285,24 @@ impl Foreign {
             scalar: scale,
             ..Args::empty()
         };
-        self.call_mut(method::PERTURB, &args, "perturb").map(|_| ())
+        self.call_mut(method::PERTURB, &args, "perturb")?;
+        self.check_parameters("perturb")
     }
 
-    /// Calls the fit method `m` and reads the fit report it returns.
+    /// Calls the fit method `m`, reads the fit report it returns, and refuses a non-finite
+    /// objective or non-finite parameters after it.
     pub(super) fn fit(&mut self, m: u32, args: &Args) -> Result<FitReport> {
         let r = self.call_mut(m, args, "fit")?;
         let v: Value = serde_json::from_str(&r.text)
             .map_err(|e| self.bad("fit", format!("a fit report that is not JSON: {e}")))?;
-        Ok(report_from_json(&v))
+        let report = report_from_json(&v);
+        if let Some(o) = report.objective.filter(|o| !o.is_finite()) {
+            return Err(self.bad(
+                "fit",
+                format!("a fit report whose objective is {o}; report a finite objective or none"),
+            ));
+        }
+        self.check_parameters("fit")?;
+        Ok(report)
     }
 }

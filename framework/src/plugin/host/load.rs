@@ -55,10 +55,23 @@ pub struct LoadedPlugin {
     pub name: String,
     /// The library file.
     pub path: PathBuf,
+    /// The SHA-256 of the library file as it was loaded (hex): loading a plugin runs its code,
+    /// so a program says which bytes it ran and a run folder records them.
+    pub sha256: String,
     /// The framework version it was built against.
     pub framework_version: String,
     /// Its kinds.
     pub kinds: Vec<PluginKind>,
+}
+
+/// The SHA-256 of a file, as lower-case hex.
+pub fn file_sha256(path: &Path) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    Ok(Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
 }
 
 /// The plugins loaded in this process, by name: the library file, its entry table, its
@@ -190,6 +203,13 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<LoadedPlugin>
     let (api, info) = match existing {
         Some(found) => found,
         None => {
+            // Hashed before it is opened, so that the bytes named are the bytes that run (a
+            // missing file is left to `open`, which says so in its own words).
+            let sha256 = if canonical.is_file() {
+                file_sha256(&canonical)?
+            } else {
+                String::new()
+            };
             let (api, description) = open(&canonical)?;
             let name = description["name"].as_str().unwrap_or_default().to_string();
             let bad = |message: String| PluginError::BadPlugin {
@@ -248,6 +268,7 @@ pub fn load_plugin(path: &Path, registry: &mut Registry) -> Result<LoadedPlugin>
             let info = LoadedPlugin {
                 name: name.clone(),
                 path: canonical.clone(),
+                sha256,
                 framework_version,
                 kinds,
             };

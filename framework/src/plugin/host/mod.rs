@@ -17,5 +17,5 @@ pub use crate::error::PluginError;
 pub use crate::plugin::wire::weights_to_json;
 pub use components::{ForeignActivation, ForeignFeatureMap, ForeignSubPolicy, ForeignTermination};
 pub use environment::ForeignEnvironment;
-pub use load::{LoadedPlugin, PluginKind, load_plugin, loaded_plugins};
+pub use load::{LoadedPlugin, PluginKind, file_sha256, load_plugin, loaded_plugins};
 pub use weighter::ForeignWeighter;
