@@ -497,9 +497,10 @@ impl OptionModel {
         self.graph.evaluate(states)
     }
 
-    /// The component tables of a batch of steps (DESIGN §3). The termination row of a step is
-    /// evaluated at that step's state for the option active before it; for a stacked batch of
-    /// several trajectories, the first row of each trajectory is simply unused.
+    /// The component tables of a batch of steps (`docs/algorithms.md#component-tables`). The
+    /// termination row of a step is evaluated at that step's state for the option active before
+    /// it; for a stacked batch of several trajectories, the first row of each trajectory is not a
+    /// decision and the E-step never reads it (it still holds the termination's probabilities).
     pub fn tables(&self, features: &FeatureSet, actions: &Actions) -> Result<OptionTables> {
         let t_len = features.rows();
         let k = self.options;

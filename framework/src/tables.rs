@@ -1,10 +1,12 @@
 //! Component tables: what the E-step needs from the components, per step and option.
 //!
-//! For a trajectory s_1..s_T, a_1..a_T (DESIGN §3):
+//! For a trajectory s_1..s_T, a_1..a_T (`docs/algorithms.md#component-tables`):
 //! * `log_lik[t][o]     = log π(a_t | s_t, o)`          sub-policy log-likelihood,
 //! * `activation[t][o]  = π(o | s_t)`                    activation,
 //! * `termination[t][o] = π(b_t = 1 | s_t, o_{t-1} = o)` termination of the option active before
-//!   step t, evaluated at the NEW state s_t (row 0 is unused: b_1 = 1 by convention).
+//!   step t, evaluated at the NEW state s_t. The first row of a trajectory is not a decision
+//!   (b_1 = 1 by convention): the E-step and Viterbi never read it, so its values (even NaN) do
+//!   not matter, and [`OptionTables::new`] does not check the table's first row.
 //!
 //! Tables are stored step-major (`[t * K + o]`), so the recursions read contiguous memory. A
 //! table may hold several trajectories one after the other; [`OptionTables::slice`] gives one.
@@ -32,7 +34,7 @@ pub struct TablesRef<'a> {
     pub log_lik: &'a [f64],
     /// `π(o | s_t)`, `[t * K + o]`.
     pub activation: &'a [f64],
-    /// `π(b_t = 1 | s_t, o_{t-1} = o)`, `[t * K + o]`; row 0 unused.
+    /// `π(b_t = 1 | s_t, o_{t-1} = o)`, `[t * K + o]`; row 0 is never read.
     pub termination: &'a [f64],
 }
 
@@ -68,7 +70,9 @@ impl TablesRef<'_> {
 
 impl OptionTables {
     /// Tables from step-major vectors of length `steps * options`, checked: log-likelihoods not NaN
-    /// and not +inf; activation and termination probabilities in `[0, 1]`.
+    /// and not +inf; activation and termination probabilities in `[0, 1]`, except the first
+    /// termination row, which no recursion reads (in a stacked table, the first rows of the later
+    /// trajectories are checked like any other).
     pub fn new(
         steps: usize,
         options: usize,

@@ -478,3 +478,58 @@ fn a_subnormal_normaliser_is_scaled_back_and_stays_close_to_brute_force() {
         }
     }
 }
+
+/// Row 0 of the termination table is not a decision (b_1 = 1) and `OptionTables::new` does not
+/// check it, so whatever a hand-built table holds there must leave the result unchanged: the
+/// posteriors and log p(τ) are bit for bit those of the same table with a probability in row 0,
+/// on both recursions, for every K mod 4 and for a single step. (Before the kernel stopped
+/// reading that row, β_1 = NaN gave ZeroLikelihood at step 1, or NaN posteriors when T = 1.)
+#[test]
+fn the_first_termination_row_is_never_read() {
+    let mut rng = seeded(18, 0);
+    for (t_len, k) in [
+        (1, 1),
+        (1, 4),
+        (2, 2),
+        (5, 3),
+        (50, 4),
+        (50, 5),
+        (30, 8),
+        (9, 13),
+    ] {
+        let base = random_tables(&mut rng, t_len, k, 0.1, 5.0);
+        let r = base.as_ref();
+        let reference = forward_backward(r).unwrap();
+        for junk in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 7.0, -3.0] {
+            let mut term = r.termination.to_vec();
+            term[..k].fill(junk);
+            let tab = OptionTables::new(t_len, k, r.log_lik.to_vec(), r.activation.to_vec(), term)
+                .expect("row 0 of the termination table is not checked");
+            let fast = forward_backward(tab.as_ref())
+                .unwrap_or_else(|e| panic!("T = {t_len}, K = {k}, β_1 = {junk}: {e}"));
+            let mut portable = Posterior::default();
+            forward_backward_portable(tab.as_ref(), &mut portable).unwrap();
+            for (name, post) in [("vector", &fast), ("portable", &portable)] {
+                assert_eq!(
+                    post.log_likelihood().to_bits(),
+                    reference.log_likelihood().to_bits(),
+                    "{name}, T = {t_len}, K = {k}, β_1 = {junk}: log p"
+                );
+                let same = post
+                    .raw()
+                    .iter()
+                    .zip(reference.raw())
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(
+                    same,
+                    "{name}, T = {t_len}, K = {k}, β_1 = {junk}: γ differs"
+                );
+            }
+            assert_eq!(
+                viterbi(tab.as_ref()).unwrap(),
+                viterbi(r).unwrap(),
+                "T = {t_len}, K = {k}, β_1 = {junk}: Viterbi path"
+            );
+        }
+    }
+}

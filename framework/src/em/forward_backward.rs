@@ -1,5 +1,5 @@
 //! The structured, scaled forward–backward recursion of the option HMM (Sect. 2.2.1, Eqs. 8–12;
-//! DESIGN §3) in O(T·K).
+//! `docs/algorithms.md#e-step`) in O(T·K).
 //!
 //! Because b_t = 0 forces o_t = o_{t-1} (Eq. 1), the (o, b) chain needs no K × K transition
 //! matrix: the only coupling between options is the scalar Σ_{o'} m_{t-1}(o') β_t(o'). With
@@ -24,10 +24,17 @@
 //! The recursion is written once over a four-lane vector type (four options per vector operation) and runs as
 //! AVX2 + FMA code where the CPU has it, as portable code elsewhere; both perform the same IEEE
 //! operations and give the same bits. Instead of dividing by c_t, each step scales by the power of
-//! two g_t = 2^-e_t nearest below 1/c_t (exact, no division on the recursion's critical path):
-//! the identities above hold for any per-step scale, and log p(τ) = Σ_t e_t ln 2 + ln(c_T g_T) +
-//! Σ_t max_o log ℓ_t(o). A subnormal c_t, whose reciprocal no power of two reaches, is first
-//! multiplied by 2^64 together with its row (the step then counts 64 in e_t).
+//! two g_t = 2^-e_t, e_t the binary exponent of c_t, so that c_t · g_t ∈ [1, 2): the smallest
+//! power of two at or above 1/c_t, read from c_t's exponent bits (exact, no division on the
+//! recursion's critical path; `docs/algorithms.md#e-step-scaling`). The identities above hold for
+//! any per-step scale, and log p(τ) = Σ_t e_t ln 2 + ln(c_T g_T) + Σ_t max_o log ℓ_t(o). A
+//! subnormal c_t, whose exponent bits give no such power of two, is first multiplied by 2^64
+//! together with its row, and 64 is subtracted from that step's e_t
+//! (`docs/algorithms.md#subnormal-rescue`).
+//!
+//! Row 0 of the termination table is never read: there is no termination decision before the
+//! first step (b_1 = 1), so step 0 uses β = 0 in its place, and whatever the table holds there
+//! (even NaN) cannot change the result.
 
 use crate::em::lanes::{Lanes, Portable, exp_neg};
 use crate::error::InferenceError;
@@ -377,6 +384,9 @@ fn kernel<L: Lanes, const TAIL: bool>(
     };
     // The "previous row" of step 0 (zeros), later B_t and α̂_t(·, 0) of the backward pass.
     let mut buffer = vec![0.0; 2 * k];
+    // Step 0's terminations: there is no decision before the first step (b_1 = 1), so the table's
+    // row 0 is never read and step 0 sees β = 0 (its previous mass is 0 anyway).
+    let no_termination = vec![0.0; k];
     let mut exponent: i64 = 0;
     let mut shift_sum = 0.0;
     let mut c = 0.0;
@@ -385,11 +395,12 @@ fn kernel<L: Lanes, const TAIL: bool>(
     {
         let table_row = |t: usize| {
             let r = t * k..(t + 1) * k;
-            [
-                &tables.log_lik[r.clone()],
-                &tables.activation[r.clone()],
-                &tables.termination[r],
-            ]
+            let beta = if t == 0 {
+                &no_termination[..]
+            } else {
+                &tables.termination[r.clone()]
+            };
+            [&tables.log_lik[r.clone()], &tables.activation[r], beta]
         };
         // Rows are prepared LOOKAHEAD steps ahead of the recursion; scratch[t] holds step t's
         // shift and Σ η ℓ̃ from its preparation until the recursion replaces them by s_t and r_t.
