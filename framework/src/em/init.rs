@@ -1,5 +1,5 @@
-//! Initialisation (DESIGN §3, "Symmetry"): identical options stay identical under EM, so the
-//! symmetry between options is broken before the first E-step, from the spec's seed.
+//! Initialisation (`docs/algorithms.md#initialisation`): identical options stay identical under
+//! EM, so the symmetry between options is broken before the first E-step, from the spec's seed.
 //!
 //! * `perturb`: every sub-policy is fitted to all the data (when there is data) and then each
 //!   option's components get seeded noise of the given scale.

@@ -1,5 +1,6 @@
 //! The M-step (Sect. 2.2.2, Eqs. 13–16; with RL weights Sect. 3.2): weights and targets of every
-//! component from the posteriors γ alone (DESIGN §3), then the weighted fits.
+//! component from the posteriors γ alone (`docs/algorithms.md#m-step-targets`), then the weighted
+//! fits.
 //!
 //! | component     | rows            | weight                     | target                                    |
 //! |---------------|-----------------|----------------------------|-------------------------------------------|
@@ -9,10 +10,19 @@
 //!
 //! p(o_{t-1}=i, b_t=0 | τ) = γ_t(i,0) because b_t = 0 implies the option stays. The termination
 //! sample of the decision b_t takes w_t, the RL weight of the step at which the decision is taken
-//! (the paper writes the weight of the previous step; DESIGN §3 explains the choice). RL weights
-//! arrive as log-weights and are shifted by their maximum before exponentiating; the mass of every
-//! fit is its unweighted posterior mass, so pseudo-counts and regularisers do not depend on the
-//! scale of the RL weights. An option whose mass is below `min_option_mass` keeps its parameters.
+//! (the paper writes the weight of the previous step; `docs/algorithms.md#termination-weight`
+//! explains the choice). RL weights arrive as log-weights and are shifted by their maximum before
+//! exponentiating; the mass of every fit is its unweighted posterior mass, so pseudo-counts and
+//! regularisers do not depend on the scale of the RL weights.
+//!
+//! Which fits are skipped, keeping their parameters (`docs/algorithms.md#min-option-mass`):
+//! * option i keeps its sub-policy **and** its termination, and is listed in
+//!   [`MStepReport::kept_options`], when its mass Σ_t p(o_t=i|τ) is below `min_option_mass` (which
+//!   also raises an [`EmWarning::UnusedOption`]) or when all its weighted values w_t · p(o_t=i|τ) are
+//!   zero (no warning);
+//! * otherwise its termination alone is kept, without listing the option, when the termination
+//!   mass Σ_{t≥2} p(o_{t-1}=i|τ) is below `min_option_mass` or all its termination weights are zero;
+//! * the activation is kept when its mass is 0 or all its weights are zero.
 
 use nalgebra::DMatrix;
 
@@ -29,7 +39,9 @@ use crate::weighter::RlWeights;
 /// What the M-step did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MStepReport {
-    /// Options that kept their sub-policy and termination parameters for want of posterior mass.
+    /// Options that kept their sub-policy and termination parameters: posterior mass below
+    /// `min_option_mass`, or all weighted values zero. (A termination kept on its own, for want of
+    /// termination mass, is not listed here; its report says `kept_parameters`.)
     pub kept_options: Vec<usize>,
     /// The activation fit.
     pub activation: FitReport,

@@ -1,5 +1,5 @@
-//! The model spec (DESIGN §5): the number of options, the feature graph, the components, the
-//! initialisation and the EM settings, as JSON.
+//! The model spec (README.md, "Specs: composing a model"): the number of options, the feature
+//! graph, the components, the initialisation and the EM settings, as JSON.
 //!
 //! ```json
 //! {
@@ -102,9 +102,10 @@ pub enum InitSpec {
         #[serde(default = "default_perturb_scale")]
         scale: f64,
     },
-    /// k-means on the standardised columns of (φ(s), a) — φ of the sub-policies' feature node, a
-    /// one-hot for discrete actions — then fit each option's sub-policy to its cluster (the
-    /// approach of the paper's toolbox). Needs data.
+    /// k-means on the standardised columns of (φ(s), a) — φ the features of the FIRST sub-policy's
+    /// node (`sub_policy[0]`, also when the options' sub-policies read different nodes), a one-hot
+    /// for discrete actions — then fit each option's sub-policy, on its own node, to its cluster
+    /// (the approach of the paper's toolbox; `docs/algorithms.md#kmeans-init`). Needs data.
     Kmeans {
         /// Lloyd iterations.
         #[serde(default = "default_kmeans_iterations")]
