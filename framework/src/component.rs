@@ -1,5 +1,6 @@
-//! The option model's component traits (DESIGN §4): feature maps φ(s), the activation policy
-//! π(o|s), the termination policies π(b|s,ō) and the sub-policies π(a|s,o).
+//! The option model's component traits (`docs/algorithms.md#option-model`; writing one as a plugin:
+//! `docs/plugins.md`): feature maps φ(s), the activation policy π(o|s), the termination policies
+//! π(b|s,ō) and the sub-policies π(a|s,o).
 //!
 //! All calls are batched over a whole trajectory (a `T × d` matrix, one row per step), so the
 //! E-step, the M-step and any plugin boundary cost nothing per step. Every method is fallible and

@@ -1,4 +1,4 @@
-//! The feature graph (DESIGN §5): named feature nodes, each reading the state or other nodes.
+//! The feature graph (`docs/algorithms.md#feature-graph`): named feature nodes, each reading the state or other nodes.
 //!
 //! A node's `"input"` is one node name or a list of names; a list is the concatenation of those
 //! nodes' columns. `state` is the raw observation. Building refuses an unknown node, a cycle and an

@@ -1,4 +1,4 @@
-//! The environment contract (DESIGN §7: reset/step, spaces respected, determinism by seed) and
+//! The environment contract (reset/step, spaces respected, determinism by seed) and
 //! [`check_environment`], which checks an environment kind against it.
 //!
 //! # The contract

@@ -1,5 +1,6 @@
-//! The conformance kit (DESIGN §7): the checks every component kind, environment and weighter —
-//! built-in or plugin — must pass. Public, so that plugin authors run it from their own tests.
+//! The conformance kit (`docs/plugins.md`, "Test it with the conformance kit"): the checks every
+//! component kind, environment and weighter — built-in or plugin — must pass. Public, so that
+//! plugin authors run it from their own tests.
 //!
 //! * [`component`]: feature maps, activations, terminations, sub-policies
 //!   ([`check_feature_map`], [`check_activation`], [`check_termination`], [`check_sub_policy`])

@@ -1,6 +1,6 @@
-//! Conformance checks for RL weighters (DESIGN §7): every weighter kind, built-in or plugin, must
-//! give finite, non-negative weights of the right lengths, deterministically for a fixed seed, and
-//! must refuse bad input with an error, never a panic.
+//! Conformance checks for RL weighters: every weighter kind, built-in or plugin, must give finite,
+//! non-negative weights of the right lengths, deterministically for a fixed seed, and must refuse
+//! bad input with an error, never a panic.
 //!
 //! | check | what must hold |
 //! |---|---|

@@ -1,5 +1,5 @@
-//! Conformance checks for component kinds (DESIGN §7): feature maps, activations, terminations
-//! and sub-policies, built-in or plugin.
+//! Conformance checks for component kinds (`docs/plugins.md`, "Test it with the conformance kit"):
+//! feature maps, activations, terminations and sub-policies, built-in or plugin.
 //!
 //! Each `check_*` function builds the kind from the registry with a sample spec and a context
 //! (the input space the component reads, the number of options, the action space), runs every
