@@ -1,12 +1,14 @@
-//! `reps`: step-based relative entropy policy search (Peters, Mülling & Altun 2010; ALGORITHMS
-//! §4.1) as an RL weighter: the M-step weight of step i is d_i ∝ exp(δ_i/η) with the Bellman error
-//! δ_i = r_i + vᵀ(φ(s'_i) − φ(s_i)), (η, v) the minimiser of the dual ([`RepsProblem`]).
+//! `reps`: step-based relative entropy policy search (Peters, Mülling & Altun 2010;
+//! `docs/algorithms.md#reps`) as an RL weighter: the M-step weight of step i is d_i ∝ exp(δ_i/η)
+//! with the Bellman error δ_i = r_i + vᵀ(φ(s'_i) − φ(s_i)), (η, v) the minimiser of the dual
+//! ([`RepsProblem`]).
 //!
-//! The value features φ are a node of the model's feature graph, named by `"value_features"`
-//! (the paper: a Fourier basis). They are scaled to unit variance over the batch
-//! ([`normalized_feature_differences`]); λ_v acts in those units. A step without a successor takes
-//! Δφ = 0 (see [`crate::transitions`]); a terminal one uses the features of its final state.
-//! The weighter is stateless.
+//! The value features φ are a node of the model's feature graph, named by `"value_features"` (the
+//! paper: a Fourier basis). They are scaled to unit variance over the batch
+//! ([`normalized_feature_differences`]); λ_v acts in those units. A step without a successor has
+//! its own state as s' (see [`crate::transitions`]), so Δφ = 0 in the average-reward form and
+//! Δφ = (1 − γ)(φ̄₀ − φ(s)) with a `discount` γ (before the scaling); a terminal step uses the
+//! features of its final state. The weighter is stateless.
 //!
 //! Spec: `{"type": "reps", "value_features": "fourier", "epsilon": 0.5, "lambda_v": 1e-6,
 //! "tolerance": 1e-6, "max_iterations": 1000, "solver": "newton"}` (`value_features` required).
@@ -49,7 +51,7 @@ pub struct RepsSettings {
     /// The dual's solver: `"newton"` (default) or `"lbfgs"`.
     #[serde(default)]
     pub solver: DualSolver,
-    /// γ of the discounted-with-resets variant (van Hoof et al. 2017; ALGORITHMS §4.1):
+    /// γ of the discounted-with-resets variant (van Hoof et al. 2017; `docs/algorithms.md#reps`):
     /// Δφ_i = γ φ(s'_i) − φ(s_i) + (1 − γ) φ̄_0, φ̄_0 the mean features of the batch's initial
     /// states. It makes episodic data a stationary chain (a reset with probability 1 − γ per
     /// step). Absent: the average-reward form Δφ_i = φ(s'_i) − φ(s_i).

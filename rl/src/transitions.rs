@@ -3,13 +3,15 @@
 //! Step t of a trajectory gives the sample (s_t, a_t, r_t, s_{t+1}, done = false) for t < T; the
 //! last step takes s' = the trajectory's [`final_state`](optinf_framework::Trajectory::final_state)
 //! and done = [`terminated`](optinf_framework::Trajectory::terminated). `done` is true only for a
-//! true terminal state, never for a time-out (ALGORITHMS §1.2).
+//! true terminal state, never for a time-out (`docs/algorithms.md#transitions`).
 //!
 //! **A trajectory without a final state.** Its last step has no successor (`has_next = false`):
-//! * TD targets (Q-learning §1.2, LSTDQ §5.1) need s' only when the step is not terminal, so a
+//! * TD targets (Q-learning, LSTDQ) need s' only when the step is not terminal, so a
 //!   successor-less step that is not `terminated` is left out of the TD updates and of the LSTDQ
 //!   system; a `terminated` one keeps its target r (nothing is bootstrapped).
-//! * REPS / HiREPS (§4.1–4.2) take Δφ = 0 for it (V(s') ≈ V(s)).
+//! * REPS / HiREPS evaluate its successor's features at its own state (s' := s, V(s') ≈ V(s)):
+//!   Δφ = 0 in the average-reward form, and Δφ = γ φ(s) − φ(s) + (1 − γ) φ̄₀ = (1 − γ)(φ̄₀ − φ(s))
+//!   with a `discount` γ (before the per-feature scaling; see [`crate::reps`]).
 //! * Every step still gets a weight: Q-based weighters read Q(s, ·) at the step's own state.
 //!
 //! Internally the next state of a successor-less step is stored as the step's own state, so that

@@ -71,7 +71,8 @@ pub struct HiRepsSolution {
     pub feature_residual: f64,
     /// g at the optimum.
     pub value: f64,
-    /// L-BFGS iterations over both solves.
+    /// Iterations of the solver over both solves: Newton steps (the default solver) or L-BFGS
+    /// iterations.
     pub iterations: usize,
     /// Whether the gradient test of the last solve passed.
     pub converged: bool,

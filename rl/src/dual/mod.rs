@@ -15,12 +15,19 @@
 //!
 //! Solving (`docs/algorithms.md#dual-solvers`): on the standardised returns (r_i − r̄)/σ,
 //! σ = max(1, std_i r_i) (see [`standardized`]), from v = 0 and η₀ = max(1e-3, std_i(r_i) / √(2ε))
-//! (exponential tilting of Gaussian advantages of std σ by 1/η gives KL ≈ σ²/(2η²)), either by
-//! damped Newton over (η, v) with the exact Hessian ([`DualSolver::Newton`], the default) or by
-//! L-BFGS ([`crate::optim`]) over (log η, v) ([`DualSolver::Lbfgs`]), with η ∈ [[`ETA_MIN`],
-//! [`ETA_MAX`]]; stop when the gradient in (η, v) (and ξ) is below `tolerance` in the ∞-norm, or
-//! after `max_iterations`. HiREPS uses an active-set rule for ξ: solve with ξ = 0; if the
-//! cross-entropy then exceeds κ, re-solve with ξ free, from the first solution.
+//! (exponential tilting of Gaussian advantages of std σ by 1/η gives KL ≈ σ²/(2η²)), by one of
+//! two solvers:
+//! * [`DualSolver::Newton`], the default: damped Newton ([`crate::optim::newton`]) with the exact
+//!   Hessian on the natural variables (η, \[ξ,\] v), in the box η ∈ [[`ETA_MIN`], [`ETA_MAX`]],
+//!   ξ ∈ [[`XI_MIN`], [`XI_MAX`]];
+//! * [`DualSolver::Lbfgs`]: bound-constrained L-BFGS ([`crate::optim::minimize`]) over
+//!   (log η, \[ζ,\] v) with ξ = e^ζ, the same bounds taken on log η and ζ.
+//!
+//! Either stops when the (projected) gradient in (η, \[ξ,\] v) is below `tolerance` in the ∞-norm,
+//! after `max_iterations` iterations (Newton steps or L-BFGS iterations, per solve), or when no
+//! step decreases the dual any more (then not converged). HiREPS uses an active-set rule for ξ:
+//! solve with ξ = 0; if the cross-entropy then exceeds κ, re-solve with ξ free, from the first
+//! solution (ξ₀ = η₁).
 
 pub mod error;
 pub mod exp;
@@ -40,7 +47,8 @@ pub use shared::{initial_eta, normalized_feature_differences, return_scale, stan
 pub const ETA_MIN: f64 = 1e-8;
 /// Upper bound of η, in units of [`return_scale`].
 pub const ETA_MAX: f64 = 1e8;
-/// Lower bound of ξ in the ξ-free solve (ξ = e^ζ never reaches 0), in units of [`return_scale`].
+/// Lower bound of ξ in the ξ-free solve, in units of [`return_scale`]: a bound of Newton's box, and
+/// for L-BFGS, which works on ζ = log ξ, the bound log [`XI_MIN`] on ζ (ξ = e^ζ never reaches 0).
 pub const XI_MIN: f64 = 1e-12;
 /// Upper bound of ξ, in units of [`return_scale`].
 pub const XI_MAX: f64 = 1e8;
@@ -66,7 +74,7 @@ pub enum DualSolver {
     /// default: it converges in a few dozen steps where L-BFGS stalls on ill-conditioned features.
     #[default]
     Newton,
-    /// L-BFGS over (log η, [log ξ,] v) ([`crate::optim::minimize`]).
+    /// L-BFGS over (log η, \[ζ = log ξ,\] v) ([`crate::optim::minimize`]).
     Lbfgs,
 }
 
@@ -75,7 +83,7 @@ pub enum DualSolver {
 pub struct DualOptions {
     /// Stop when ‖(∂g/∂η, ∂g/∂ξ, ∂g/∂v)‖∞ < tolerance (projected at the bounds).
     pub tolerance: f64,
-    /// Iteration cap (per solve).
+    /// Iteration cap per solve: Newton steps or L-BFGS iterations.
     pub max_iterations: usize,
     /// The minimiser.
     pub solver: DualSolver,

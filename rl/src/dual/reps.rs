@@ -51,7 +51,7 @@ pub struct RepsSolution {
     pub feature_residual: f64,
     /// g at the optimum.
     pub value: f64,
-    /// L-BFGS iterations.
+    /// Iterations of the solver: Newton steps (the default solver) or L-BFGS iterations.
     pub iterations: usize,
     /// Whether the gradient test passed.
     pub converged: bool,
