@@ -1,5 +1,5 @@
-//! Q-values to RL weights (Sect. 3.1; ALGORITHMS §5.4): w(s,a) = exp((Q(s,a) − V(s))/η), returned
-//! as log-weights (Q − V)/η.
+//! Q-values to RL weights (Sect. 3.1; `docs/algorithms.md#advantage-weights`):
+//! w(s,a) = exp((Q(s,a) − V(s))/η), returned as log-weights (Q − V)/η.
 //!
 //! The baseline V(s) is a config enum ([`ValueBaseline`]):
 //! * `max` (default): V(s) = max_a Q(s,a), so every weight is ≤ 1;
@@ -11,12 +11,19 @@
 //! s depends on the option active before the step (π(a|s) = Σ_o p(o|s,ō) π(a|s,o)), so it is not a
 //! function of s alone; the on-policy batch frequencies are the marginal the batch was drawn from.
 //! They need repeated states, so `soft` and `mean` require a `Discrete` observation space (checked
-//! when the weighter is built). ALGORITHMS §5.4 explains why `mean` fails on the grid worlds.
+//! when the weighter is built).
+//!
+//! **Where the baseline matters.** exp(−V(s)/η) multiplies every sample of state s alike, so it
+//! cancels in fits that normalise per state (tabular activation and terminations), but not in a
+//! state-independent sub-policy (the grid worlds' `categorical`), whose fit pools the samples of
+//! all states: there the few samples with the largest Q − V outweigh the rest. With `mean` their
+//! weights can be far above 1 and pull every option towards the same action mix, which is why
+//! `mean` does poorly on the grid worlds and the default is `max` (every weight ≤ 1).
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-/// The baseline V(s) subtracted from Q(s,a) (ALGORITHMS §5.4).
+/// The baseline V(s) subtracted from Q(s,a) (`docs/algorithms.md#advantage-weights`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ValueBaseline {

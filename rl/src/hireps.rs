@@ -1,5 +1,5 @@
 //! `hireps`: hierarchical REPS (Daniel, Neumann & Peters 2012; the paper's Sect. 3.1, Eq. 19–20;
-//! ALGORITHMS §4.2) as an RL weighter.
+//! `docs/algorithms.md#hireps`) as an RL weighter.
 //!
 //! The responsibilities p̃(o | s_t, a_t) are the option model's E-step posteriors p(o_t = o | τ)
 //! (structured forward–backward over the whole trajectory, Sect. 2.2.1), renormalised per step.
@@ -15,7 +15,7 @@
 //! HiREPS solution. p̃ = 0 contributes weight 0.
 //!
 //! κ: `"kappa": x` fixes it; otherwise κ = c_κ · H̄_old with `"kappa_factor": c_κ` (default 0.9) and
-//! H̄_old the mean entropy of the E-step responsibilities (ALGORITHMS §4.2).
+//! H̄_old the mean entropy of the E-step responsibilities over the batch's steps.
 //!
 //! **An infeasible κ.** Sharpening the responsibilities moves p(o|s,a) away from p̃, which the
 //! EM-form KL bound charges for; a κ far below H̄_old may be out of reach within ε. The dual is

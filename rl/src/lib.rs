@@ -5,18 +5,18 @@
 //! step, which the M-step multiplies into every sample weight (Sect. 3.2). [`register`] adds them
 //! to a registry, exactly as a plugin would; a spec chooses one by kind.
 //!
-//! | kind | module | what | spec § |
+//! | kind | module | what | the paper; `docs/algorithms.md` |
 //! |---|---|---|---|
-//! | `q_learning` | [`q_learning`] | tabular Q-learning, w = exp((Q − V)/η) | Sect. 3.1; ALGORITHMS §1.2, §5.3–5.4 |
-//! | `lspi` | [`lspi`] | LSTDQ / LSPI on tabular or feature-node features, same Q → w | Sect. 3.1; ALGORITHMS §5.1–5.2, §5.4 |
-//! | `reps` | [`reps`] | step-based REPS with value features, KL bound ε | ALGORITHMS §4.1 |
-//! | `hireps` | [`hireps`] | HiREPS: KL bound ε and entropy bound κ on the responsibilities | Eq. 19–20; ALGORITHMS §4.2 |
+//! | `q_learning` | [`q_learning`] | tabular Q-learning, w = exp((Q − V)/η) | Sect. 3.1; `#q-learning`, `#advantage-weights` |
+//! | `lspi` | [`lspi`] | LSTDQ / LSPI on tabular or feature-node features, same Q → w | Sect. 3.1; `#lspi`, `#lstdq`, `#advantage-weights` |
+//! | `reps` | [`reps`] | step-based REPS with value features, KL bound ε | `#reps` |
+//! | `hireps` | [`hireps`] | HiREPS: KL bound ε and entropy bound κ on the responsibilities | Eq. 19–20; `#hireps` |
 //!
 //! Building blocks, public so that they can be tested and reused without a model:
 //! [`transitions`] (the (s, a, r, s', done) samples of a batch), [`advantage`] (Q → log-weights and
 //! the baseline V), [`lstdq`] (the dense and the structured tabular LSTDQ solvers), [`dual`] (the
-//! REPS and HiREPS duals with analytic gradients and their solvers) and [`optim`] (the bounded
-//! L-BFGS used for them).
+//! REPS and HiREPS duals with analytic gradients and their solvers) and [`optim`] (the damped
+//! Newton method and the bounded L-BFGS used for them).
 //!
 //! Weights are returned as log-weights ([`optinf_framework::RlWeights`]); −∞ is a weight of 0.
 //! Every weighter reports what it achieved in `diagnostics` (REPS/HiREPS: `kl`, `eta`, and for

@@ -1,5 +1,5 @@
-//! `lspi`: least-squares policy iteration (Lagoudakis & Parr 2003; ALGORITHMS §5.2) on the batch,
-//! then w = exp((Q(s,a) − V(s))/η) (Sect. 3.1; §5.4).
+//! `lspi`: least-squares policy iteration (Lagoudakis & Parr 2003; `docs/algorithms.md#lspi`) on
+//! the batch, then w = exp((Q(s,a) − V(s))/η) (Sect. 3.1; `docs/algorithms.md#advantage-weights`).
 //!
 //! ```text
 //! w' ← 0

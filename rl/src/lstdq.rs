@@ -1,5 +1,5 @@
-//! LSTDQ (Lagoudakis & Parr 2003; ALGORITHMS §5.1): the Q-function of a policy π from a fixed set
-//! of samples, as the solution of the regularised system
+//! LSTDQ (Lagoudakis & Parr 2003; `docs/algorithms.md#lstdq`): the Q-function of a policy π from a
+//! fixed set of samples, as the solution of the regularised system
 //!
 //! ```text
 //! φ'_i = (1 − done_i) φ(s'_i, π(s'_i))

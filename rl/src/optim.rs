@@ -1,5 +1,5 @@
 //! A small bound-constrained L-BFGS and a damped Newton method for the REPS / HiREPS duals
-//! (ALGORITHMS §4, §9).
+//! (`docs/algorithms.md#dual-solvers`).
 //!
 //! Why our own and not `argmin`: argmin-math 0.5 supports nalgebra only up to 0.34 (this workspace
 //! uses 0.35), its L-BFGS has no bounds (the duals need η ∈ [1e-8, 1e8], i.e. bounds on log η),

@@ -1,5 +1,6 @@
-//! `q_learning`: tabular Q-learning over the collected samples (Sect. 3.1, 5.2.1; ALGORITHMS §1.2,
-//! §5.3), then w = exp((Q(s,a) − V(s))/η) (§5.4).
+//! `q_learning`: tabular Q-learning over the collected samples (Sect. 3.1, 5.2.1;
+//! `docs/algorithms.md#q-learning`), then w = exp((Q(s,a) − V(s))/η)
+//! (`docs/algorithms.md#advantage-weights`).
 //!
 //! The Q-table persists across calls (the weighter is stateful: the RL loop calls it once per
 //! iteration with the new batch). Each call makes `sweeps` passes over the batch, trajectory after

@@ -1,6 +1,6 @@
 //! The REPS and HiREPS duals on synthetic data: analytic gradients against central differences,
-//! the constraints at the optimum, the active-set rule for ξ, and ALGORITHMS §10.1 as a property
-//! test.
+//! the constraints at the optimum, the active-set rule for ξ, and a HiREPS reference case
+//! (`docs/algorithms.md#hireps`) as a property test.
 
 #![allow(clippy::unwrap_used)]
 
@@ -289,12 +289,12 @@ proptest! {
         ..ProptestConfig::default()
     })]
 
-    /// ALGORITHMS §10.1: N = 400, 3 options, 5 value features, ε = 0.5, κ = 0.8 · H̄_old. The
-    /// gradient matches central differences (relative error < 1e-6); at the optimum KL = ε and (when ξ > 0) the
-    /// cross-entropy = κ within 1e-3, the feature constraint holds to the stop tolerance, and the
-    /// sharpened responsibilities have a lower mean entropy than the old ones.
+    /// The reference case: N = 400, 3 options, 5 value features, ε = 0.5, κ = 0.8 · H̄_old. The
+    /// gradient matches central differences (relative error < 1e-6); at the optimum KL = ε and
+    /// (when ξ > 0) the cross-entropy = κ within 1e-3, the feature constraint holds to the stop
+    /// tolerance, and the sharpened responsibilities have a lower mean entropy than the old ones.
     #[test]
-    fn hireps_dual_check_of_algorithms_10_1(seed in 0u64..1_000_000, sharpness in 0.5f64..2.0) {
+    fn hireps_dual_reference_case(seed in 0u64..1_000_000, sharpness in 0.5f64..2.0) {
         let s = synthetic(seed, 400, 5, 3, sharpness);
         let h_old = mean_entropy(&s.log_resp);
         let kappa = 0.8 * h_old;
@@ -314,7 +314,7 @@ proptest! {
         x.extend(sol.v.iter().map(|v| v + 0.1));
         let err = gradient_error(&hireps_fn(&p), &x);
         println!(
-            "§10.1 seed {seed}: H̄_old {h_old:.3}, κ {kappa:.4}, η {:.4}, ξ {:.4}, KL {:.7}, CE {:.7}, entropy {:.4}, residual {:.1e}, grad err {err:.1e}",
+            "reference case, seed {seed}: H̄_old {h_old:.3}, κ {kappa:.4}, η {:.4}, ξ {:.4}, KL {:.7}, CE {:.7}, entropy {:.4}, residual {:.1e}, grad err {err:.1e}",
             sol.eta, sol.xi, sol.kl, sol.cross_entropy, sol.entropy, sol.feature_residual
         );
         prop_assert!(err < 1e-6, "gradient error {}", err);
