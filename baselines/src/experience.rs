@@ -1,11 +1,12 @@
 //! Experience in a grid world: one primitive [`Transition`], the grid's dynamics driven directly
-//! ([`GridDynamics`]) so that an episode can run to `T_max` = 10 000 steps (ALGORITHMS §1.6), and
-//! random walks for the cut checks of ALGORITHMS §10.2–10.3.
+//! ([`GridDynamics`]) so that an episode can run to `T_max` = 10 000 steps
+//! (`docs/algorithms.md#baselines`), and random walks for the cut checks of
+//! `baselines/tests/cuts.rs`.
 //!
 //! Why drive the dynamics directly instead of calling [`optinf_framework::Environment::step`]:
 //! the world's `steps` setting (T = 500 in the paper) is both the episode length *and* the `T` of
-//! its goal reward `T − t`. The cut experiments run episodes until the goal or `T_max` steps
-//! (§1.6), so [`GridDynamics`] keeps the world's reward function with the world's own `T`
+//! its goal reward `T − t`. The cut experiments run episodes until the goal or `T_max` steps,
+//! so [`GridDynamics`] keeps the world's reward function with the world's own `T`
 //! (identical rewards to the proposed method's up to step T; past it the goal pays
 //! `max(0, T − t) = 0` and every other step still −1) and only lifts the step limit. The moves are
 //! sampled exactly as [`GridWorld`]'s `step` does: with probability `success_prob` the intended
@@ -17,7 +18,7 @@ use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
 /// One primitive step `(s, a, r, s', done)`. `done` is true only when `next` is the goal (a true
-/// terminal state), never for a time-out (ALGORITHMS §1.2).
+/// terminal state), never for a time-out (a time-out still bootstraps from `Q(s', ·)`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Transition {
     /// The cell `s` the step started in.

@@ -1,7 +1,7 @@
-//! The global transition graph of everything observed so far (ALGORITHMS §2.2): counts
+//! The global transition graph of everything observed so far (`docs/algorithms.md#q-cut`): counts
 //! `n(i, j)` of observed transitions `i → j`, self-transitions included in `n(i) = Σ_j n(i, j)`
 //! (**\[OURS\]** for the self-transition detail), arcs `i → j` for `i ≠ j`. Q-Cut cuts it; L-Cut uses
-//! its adjacency for neighbour suppression (§3.4).
+//! its adjacency for neighbour suppression (`docs/algorithms.md#l-cut`).
 //!
 //! Everything iterates in increasing state order (`BTreeMap`), so results never depend on a hash
 //! seed.

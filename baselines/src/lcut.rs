@@ -1,22 +1,22 @@
-//! L-Cut (Şimşek, Wolfe & Barto, ICML 2005; ALGORITHMS §3): after every episode, split the local
-//! graph of its transitions with the spectral normalized cut ([`crate::ncut`]), count how often
-//! each state lies on the boundary of an accepted split, and make states that are hit
-//! consistently into subgoals with an option each.
+//! L-Cut (Şimşek, Wolfe & Barto, ICML 2005; `docs/algorithms.md#l-cut`): after every episode,
+//! split the local graph of its transitions with the spectral normalized cut ([`crate::ncut`]),
+//! count how often each state lies on the boundary of an accepted split, and make states that are
+//! hit consistently into subgoals with an option each.
 //!
-//! * Window (§3.1 **\[OURS\]**): the transitions of the episode just ended, at most the last `h_max`.
-//! * Accept a split iff `NCut ≤ t_c` (§3.3 **\[OURS\]** 0.1).
-//! * Hits (§3.4 **\[MEM\]**; defaults from third-party code, unverified): `n_v(s) += 1` for every
+//! * Window (**\[OURS\]**): the transitions of the episode just ended, at most the last `h_max`.
+//! * Accept a split iff `NCut ≤ t_c` (**\[OURS\]** 0.1).
+//! * Hits (**\[MEM\]**; defaults from third-party code, unverified): `n_v(s) += 1` for every
 //!   state of the local graph; `n_h(s) += 1` for every endpoint of a cut edge of an accepted split.
 //!   `s` passes when `n_v(s) ≥ t_o` and `n_h(s)/n_v(s) ≥ t_p`.
-//! * Neighbour suppression (§3.4 **\[OURS\]**, flag `neighbour_suppression`): among passing states
+//! * Neighbour suppression (**\[OURS\]**, flag `neighbour_suppression`): among passing states
 //!   that are adjacent in the global observed transition graph, only the one with the largest
 //!   `n_h/n_v` (ties: larger `n_h`, then the smaller state) is kept; and (our extension, same
 //!   flag) a state adjacent to an existing subgoal is not made a new one — the door's neighbour
 //!   is the same bottleneck as the door. The goal and existing subgoals are never new subgoals
 //!   (the goal still takes part in the comparison when it passes the test).
-//! * Option (§3.5): `T_o = {g}`; `I_o` = the union of the vertex sets of the (at most `m_i`)
-//!   most recent local graphs in which `g` was hit, minus `g`; policy by replay (§1.5) on the
-//!   last `replay_episodes` episodes; created once, when `g` first passes; never deleted.
+//! * Option: `T_o = {g}`; `I_o` = the union of the vertex sets of the (at most `m_i`)
+//!   most recent local graphs in which `g` was hit, minus `g`; policy by replay
+//!   (`docs/algorithms.md#option-replay`) on the last `replay_episodes` episodes; created once, when `g` first passes; never deleted.
 
 use std::collections::{BTreeSet, VecDeque};
 
@@ -33,7 +33,8 @@ use crate::options::GridOption;
 use crate::qcut::NewOption;
 use crate::replay::{ReplaySettings, SubTask, learn_option_policy};
 
-/// L-Cut's settings (ALGORITHMS §3; defaults §8).
+/// L-Cut's settings (`docs/algorithms.md#l-cut`; the defaults are listed in
+/// `docs/algorithms.md#constants`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LCutSettings {
@@ -51,10 +52,10 @@ pub struct LCutSettings {
     pub replay_episodes: usize,
     /// Neighbour suppression on or off (on).
     pub neighbour_suppression: bool,
-    /// Not in ALGORITHMS (opt-in, default 0 = its rule: only the goal itself is excluded):
-    /// states within this many hops of the goal in the observed graph are never subgoals. With
-    /// the defaults L-Cut puts a subgoal 1–2 cells from the goal in every run on the three maps
-    /// (see the crate README); this switch lets that effect be measured.
+    /// An extension, **\[OURS\]** (opt-in; the default 0 keeps L-Cut's rule that only the goal
+    /// itself is excluded): states within this many hops of the goal in the observed graph are
+    /// never subgoals. With the defaults L-Cut puts a subgoal 1–2 cells from the goal in every run
+    /// on the three maps (see the crate README); this switch lets that effect be measured.
     pub goal_exclusion_hops: usize,
 }
 
@@ -237,7 +238,7 @@ impl LCutDiscovery {
         self.n_v[s] >= self.settings.t_o && self.hit_ratio(s) >= self.settings.t_p
     }
 
-    /// The states that would become subgoals now (the test and the suppression of §3.4).
+    /// The states that would become subgoals now (the hit test and the neighbour suppression).
     pub fn new_subgoals(&self) -> Vec<usize> {
         let cells = self.n_v.len();
         let passing: Vec<usize> = (0..cells).filter(|&s| self.passes(s)).collect();

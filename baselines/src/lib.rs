@@ -1,25 +1,31 @@
 //! # optinf-baselines
 //!
 //! The baselines of the paper's Fig. 5 comparison (Sect. 5.2.1): flat ε-greedy Q-learning,
-//! Q-Cut (Menache et al. 2002) and L-Cut (Şimşek et al. 2005) on the grid worlds, as specified in
-//! ALGORITHMS §1–3. [`run_baseline`] runs one of them for a number of episodes and reports the
-//! steps to goal per episode (§1.6), the returns and the options it discovered.
+//! Q-Cut (Menache et al. 2002) and L-Cut (Şimşek et al. 2005) on the grid worlds, as
+//! `docs/algorithms.md#baselines` states them. [`run_baseline`] runs one of them for a number of
+//! episodes and reports the steps to goal per episode, the returns and the options it discovered.
 //!
-//! | module | what | ALGORITHMS |
+//! | module | what | `docs/algorithms.md` |
 //! |---|---|---|
-//! | [`experience`] | transitions, the grid dynamics without the 500-step limit, random walks | §1.6, §7.2, §10.2–10.3 |
-//! | [`options`] | deterministic options with initiation and target sets | §1.1 |
-//! | [`q_learning`] | the Q-table, ε-greedy with random ties, the learner's settings | §1.2 |
-//! | [`smdp`] | SMDP Q-learning over primitives and options, Macro-Q and intra-option updates | §1.3–1.4 |
-//! | [`replay`] | option policies by experience replay (empirical-model VI or reverse sweeps) | §1.5 |
-//! | [`graph`] | the global transition counts `n(i, j)` | §2.2 |
-//! | [`maxflow`] | exact s–t max-flow / min-cut on `f64` capacities (Dinic) | §2.3 |
-//! | [`qcut`] | Q-Cut: cut procedure, ratio test, options, schedule, segmented Q-Cut | §2 |
-//! | [`ncut`] | local graphs and the spectral directed normalized cut | §3.1–3.3 |
-//! | [`lcut`] | L-Cut: hits, the `t_o`/`t_p` test, neighbour suppression, options | §3.4–3.5 |
+//! | [`experience`] | transitions, the grid dynamics without the 500-step limit, random walks | `#baselines`, `#grid-worlds` |
+//! | [`options`] | deterministic options with initiation and target sets | `#baselines` |
+//! | [`q_learning`] | the Q-table, ε-greedy with random ties, the learner's settings | `#smdp-q-learning` |
+//! | [`smdp`] | SMDP Q-learning over primitives and options, Macro-Q and intra-option updates | `#smdp-q-learning` |
+//! | [`replay`] | option policies by experience replay (empirical-model VI or reverse sweeps) | `#option-replay` |
+//! | [`graph`] | the global transition counts `n(i, j)` | `#q-cut` |
+//! | [`maxflow`] | exact s–t max-flow / min-cut on `f64` capacities (Dinic) | `#max-flow` |
+//! | [`qcut`] | Q-Cut: cut procedure, ratio test, options, schedule, segmented Q-Cut | `#q-cut` |
+//! | [`ncut`] | local graphs and the spectral directed normalized cut | `#ncut` |
+//! | [`lcut`] | L-Cut: hits, the `t_o`/`t_p` test, neighbour suppression, options | `#l-cut` |
 //!
-//! A spec is JSON with a `"type"` and optional groups of settings (every field has the default of
-//! ALGORITHMS §8; unknown fields are refused):
+//! The module docs tag where each rule comes from: **\[STD\]** a textbook algorithm (Sutton &
+//! Barto; Sutton, Precup & Singh 1999; Shi & Malik 2000); **\[SRC\]** checked against a source we
+//! could read (a paper's text or a reference implementation); **\[MEM\]** the Q-Cut or
+//! L-Cut paper's method as far as it is known to us, not checked against the full text of that
+//! paper; **\[OURS\]** our own choice where the sources say nothing (each one is a setting).
+//!
+//! A spec is JSON with a `"type"` and optional groups of settings (every field has a default, listed
+//! in `docs/algorithms.md#constants`; unknown fields are refused):
 //!
 //! ```
 //! use optinf_baselines::{BaselineSpec, run_baseline};
@@ -35,7 +41,7 @@
 //! ```
 //!
 //! Episodes start in the map's start cell and run until the goal or `learner.t_max` primitive
-//! steps (10 000, §1.6); the world's reward function is used as it is (see [`experience`]).
+//! steps (10 000); the world's reward function is used as it is (see [`experience`]).
 //! Random streams (all from the run's seed, [`optinf_framework::rng::seeded`]): the ε-greedy
 //! choices, the moves, and the tie-breaks of the option policies each have their own, so the
 //! same seed gives the same [`BaselineRun`].
@@ -72,31 +78,31 @@ use smdp::Agent;
 pub enum BaselineSpec {
     /// Flat ε-greedy Q-learning over the primitives (the same learner with no options).
     QLearning {
-        /// The learner (§1.2; the option fields are not used).
+        /// The learner (`docs/algorithms.md#smdp-q-learning`; the option fields are not used).
         #[serde(default)]
         learner: LearnerSettings,
     },
-    /// Q-Cut (§2).
+    /// Q-Cut (`docs/algorithms.md#q-cut`).
     QCut {
-        /// The learner (§1.2–1.4, §2.8).
+        /// The learner (`docs/algorithms.md#smdp-q-learning`).
         #[serde(default)]
         learner: LearnerSettings,
-        /// Option policies by replay (§1.5).
+        /// Option policies by replay (`docs/algorithms.md#option-replay`).
         #[serde(default)]
         replay: ReplaySettings,
-        /// The cut (§2.2–2.7).
+        /// The cut (`docs/algorithms.md#q-cut`).
         #[serde(default)]
         cut: QCutSettings,
     },
-    /// L-Cut (§3).
+    /// L-Cut (`docs/algorithms.md#l-cut`).
     LCut {
-        /// The learner (§1.2–1.4, §3.6).
+        /// The learner (`docs/algorithms.md#smdp-q-learning`).
         #[serde(default)]
         learner: LearnerSettings,
-        /// Option policies by replay (§1.5).
+        /// Option policies by replay (`docs/algorithms.md#option-replay`).
         #[serde(default)]
         replay: ReplaySettings,
-        /// The local cuts and the subgoal test (§3.1–3.5).
+        /// The local cuts and the subgoal test (`docs/algorithms.md#l-cut`).
         #[serde(default)]
         cut: LCutSettings,
     },
@@ -201,7 +207,7 @@ pub struct DiscoveredOption {
 /// The result of [`run_baseline`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BaselineRun {
-    /// Primitive steps per episode until the goal, `t_max` when the episode hit the cap (§1.6).
+    /// Primitive steps per episode until the goal, `t_max` when the episode hit the cap.
     pub steps_to_goal: Vec<usize>,
     /// Undiscounted return per episode.
     pub returns: Vec<f64>,

@@ -1,5 +1,6 @@
-//! Exact s–t maximum flow and minimum cut on `f64` capacities (ALGORITHMS §2.3 **\[SRC\]**:
-//! any exact max-flow algorithm; the Q-Cut paper used Goldberg–Tarjan preflow-push).
+//! Exact s–t maximum flow and minimum cut on `f64` capacities (`docs/algorithms.md#max-flow`;
+//! **\[SRC\]**: any exact max-flow algorithm will do; the Q-Cut paper used Goldberg–Tarjan
+//! preflow-push).
 //!
 //! Dinic's algorithm: breadth-first level graphs over arcs with residual capacity `> tol`, then a
 //! blocking flow found by an iterative depth-first search with current-arc pointers (no
@@ -9,15 +10,15 @@
 //! recomputed from the original capacities of the arcs from `N_s` to `N_t` (directed: arcs back
 //! from `N_t` do not count). It equals the flow value up to rounding.
 //!
-//! Why not petgraph's `algo::dinics` (ALGORITHMS §9 suggests it): it compares residual capacities
+//! Why not petgraph's `algo::dinics`: it compares residual capacities
 //! with exactly zero, so on `f64` capacities such as `1/3` rounding leaves residuals of ~1e-17
 //! that it keeps augmenting along, and it has no tolerance to pass. Ours takes `tol` (default
-//! 1e-12, §2.3) and is checked against a brute-force minimum cut (`baselines/tests/maxflow.rs`).
+//! 1e-12) and is checked against a brute-force minimum cut (`baselines/tests/maxflow.rs`).
 
 use optinf_framework::error::{Error, Result};
 use std::collections::VecDeque;
 
-/// The tolerance of §2.3: residual capacities at or below it count as saturated.
+/// The default tolerance: residual capacities at or below it count as saturated.
 pub const DEFAULT_TOLERANCE: f64 = 1e-12;
 
 /// The result of [`min_cut`].

@@ -1,11 +1,11 @@
-//! The normalized cut of a local, directed transition graph (ALGORITHMS §3.1–3.3), as L-Cut
+//! The normalized cut of a local, directed transition graph (`docs/algorithms.md#ncut`), as L-Cut
 //! uses it (Şimşek, Wolfe & Barto 2005).
 //!
-//! * Graph (§3.1 **\[OURS\]** details): the states of a window of transitions; `w_ij` = the number
+//! * Graph (**\[OURS\]** details): the states of a window of transitions; `w_ij` = the number
 //!   of transitions `i → j` in the window, `i ≠ j` (self-transitions dropped). Directed.
-//! * Directed NCut (§3.2 **\[MEM\]**): `NCut(A, B) = cut(A, B)/vol(A) + cut(B, A)/vol(B)` with
+//! * Directed NCut (**\[MEM\]**): `NCut(A, B) = cut(A, B)/vol(A) + cut(B, A)/vol(B)` with
 //!   `cut(A, B) = Σ_{i∈A, j∈B} w_ij`, `vol(A) = Σ_{i∈A} Σ_j w_ij`.
-//! * Spectral approximation (§3.3 **\[STD\]**, Shi & Malik 2000): `W_s = W + Wᵀ`, `d = W_s 1`,
+//! * Spectral approximation (**\[STD\]**, Shi & Malik 2000): `W_s = W + Wᵀ`, `d = W_s 1`,
 //!   `L_sym = I − D^{-1/2} W_s D^{-1/2}`, `z₂` its eigenvector of the second smallest eigenvalue
 //!   (nalgebra `SymmetricEigen`), `y = D^{-1/2} z₂`; sort the vertices by `y` (ties by state) and
 //!   sweep the `|V| − 1` prefix splits, evaluating the directed NCut (splits with a zero volume

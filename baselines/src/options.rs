@@ -1,5 +1,5 @@
-//! Deterministic options `o = (I_o, π_o, β_o)` (ALGORITHMS §1.1 **\[STD\]**: Sutton, Precup & Singh
-//! 1999) with a target set `T_o`: `β_o(s) = 1` if `s ∈ T_o` or `s ∉ I_o`, else 0. A primitive
+//! Deterministic options `o = (I_o, π_o, β_o)` (**\[STD\]**: Sutton, Precup & Singh 1999;
+//! `docs/algorithms.md#baselines`) with a target set `T_o`: `β_o(s) = 1` if `s ∈ T_o` or `s ∉ I_o`, else 0. A primitive
 //! action is not stored here: the learner treats choices `0..4` as the primitives and choice
 //! `4 + k` as option `k` of the [`OptionSet`].
 
@@ -21,7 +21,7 @@ impl GridOption {
     ///
     /// Errors: an empty initiation set, an empty target set, a state outside `0..cells`, a
     /// policy of another length or with an action `≥ 4`. Targets are removed from `I_o`
-    /// (§2.5: `I_o = N_s \ T_o`).
+    /// (as Q-Cut's `I_o = N_s \ T_o`).
     pub fn new(
         cells: usize,
         initiation: &[usize],

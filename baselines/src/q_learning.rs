@@ -1,5 +1,5 @@
-//! Tabular ε-greedy Q-learning over primitives and options (ALGORITHMS §1.2 **\[STD\]**) and the
-//! settings of the learner every baseline shares (§1.2–1.4, §2.8, §3.6).
+//! Tabular ε-greedy Q-learning over primitives and options (**\[STD\]**) and the settings of the
+//! learner every baseline shares (`docs/algorithms.md#smdp-q-learning`).
 //!
 //! The table has one row per state and one column per choice: `0..4` the primitive actions,
 //! `4 + k` option `k`. A column for an option is read only in states of its initiation set.
@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::experience::N_ACTIONS;
 
-/// How `Q(s, o)` of a new option starts in `s ∈ I_o` (ALGORITHMS §2.5 **\[OURS\]**).
+/// How `Q(s, o)` of a new option starts in `s ∈ I_o` (**\[OURS\]**).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OptionQInit {
@@ -25,7 +25,8 @@ pub enum OptionQInit {
     Q0,
 }
 
-/// The settings of the tabular learner (ALGORITHMS §1.2–1.4, §1.6, §2.8, §3.6; defaults §8).
+/// The settings of the tabular learner (`docs/algorithms.md#smdp-q-learning`; the defaults are
+/// listed in `docs/algorithms.md#constants`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LearnerSettings {
@@ -37,17 +38,17 @@ pub struct LearnerSettings {
     pub epsilon: f64,
     /// Initial Q-value Q₀ (**\[OURS\]** 0).
     pub q0: f64,
-    /// Safety cap k_max on the primitive steps of one option execution (§1.1 **\[OURS\]** 200).
+    /// Safety cap k_max on the primitive steps of one option execution (**\[OURS\]** 200).
     pub k_max: usize,
     /// Episode cap T_max in primitive steps; an episode that reaches it counts T_max steps to
-    /// goal (§1.6 **\[OURS\]** 10 000).
+    /// goal (**\[OURS\]** 10 000).
     pub t_max: usize,
-    /// Also apply the one-step rule of §1.2 to every primitive executed inside an option
-    /// ("Macro-Q", §1.3 **\[OURS\]** true).
+    /// Also apply the one-step Q-learning rule to every primitive executed inside an option
+    /// ("Macro-Q", **\[OURS\]** true).
     pub update_primitives_inside_options: bool,
-    /// Intra-option Q-learning after every primitive transition (§1.4 **\[OURS\]** false).
+    /// Intra-option Q-learning after every primitive transition (**\[OURS\]** false).
     pub intra_option: bool,
-    /// `Q(s, o)` of a new option (§2.5 **\[OURS\]** `max_primitive`).
+    /// `Q(s, o)` of a new option (**\[OURS\]** `max_primitive`).
     pub option_q_init: OptionQInit,
 }
 

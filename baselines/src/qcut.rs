@@ -1,25 +1,25 @@
-//! Q-Cut (Menache, Mannor & Shimkin, ECML 2002; ALGORITHMS §2): cut the global transition graph
-//! with an s–t minimum cut, accept cuts that pass the ratio-cut test, and turn each accepted cut
-//! into an option "reach the cut from `N_s`" learned by experience replay.
+//! Q-Cut (Menache, Mannor & Shimkin, ECML 2002; `docs/algorithms.md#q-cut`): cut the global
+//! transition graph with an s–t minimum cut, accept cuts that pass the ratio-cut test, and turn
+//! each accepted cut into an option "reach the cut from `N_s`" learned by experience replay.
 //!
-//! * Graph (§2.2 **\[SRC\]**): the visited states; arcs `i → j` (`i ≠ j`) with capacity
+//! * Graph (**\[SRC\]**): the visited states; arcs `i → j` (`i ≠ j`) with capacity
 //!   `n(i, j) / n(i)`, `n(i)` counting self-transitions ([`TransitionCounts`]).
-//! * Cut (§2.3): exact max-flow ([`min_cut`], tolerance 1e-12); `N_s` = the states reachable from
-//!   the source in the residual graph. Source: the start state, or a super-source over every
-//!   observed start state (arcs of capacity `1 + Σ c`, larger than any cut). Sink (**\[OURS\]**):
-//!   the goal once visited, else the visited state farthest from the source in BFS hops (ties:
-//!   the smaller index).
-//! * Acceptance (§2.4 **\[MEM\]** criterion, **\[OURS\]** thresholds): `|N_s||N_t| / c ≥ q_min |V|`
+//! * Cut (`docs/algorithms.md#max-flow`): exact max-flow ([`min_cut`], tolerance 1e-12); `N_s` =
+//!   the states reachable from the source in the residual graph. Source: the start state, or a
+//!   super-source over every observed start state (arcs of capacity `1 + Σ c`, larger than any
+//!   cut). Sink (**\[OURS\]**): the goal once visited, else the visited state farthest from the
+//!   source in BFS hops (ties: the smaller index).
+//! * Acceptance (**\[MEM\]** criterion, **\[OURS\]** thresholds): `|N_s||N_t| / c ≥ q_min |V|`
 //!   and `min(|N_s|, |N_t|) ≥ n_min = max(n_min_floor, ⌈n_min_fraction · |V|⌉)`, `|V|` the
 //!   number of vertices of the graph cut. Optional: `extra_sinks` more sinks (the farthest
-//!   states; §2.4 suggests 3), keeping the accepted cut of smallest `RC = c / (|N_s||N_t|)`.
-//! * Option (§2.5): `T_o` = heads of the cut arcs, `I_o = N_s \ T_o`, policy by replay (§1.5) on
-//!   the stored history. Skipped as a duplicate when `T_o` equals or touches the target set of an
-//!   earlier option (**\[OURS\]**: a target equal or adjacent — an observed arc either way — to an
-//!   earlier target).
-//! * Schedule (§2.6 **\[OURS\]**): after every `k_cut` episodes once the goal has been reached,
+//!   states; off by default), keeping the accepted cut of smallest `RC = c / (|N_s||N_t|)`.
+//! * Option: `T_o` = heads of the cut arcs, `I_o = N_s \ T_o`, policy by replay
+//!   (`docs/algorithms.md#option-replay`) on the stored history. Skipped as a duplicate when `T_o`
+//!   equals or touches the target set of an earlier option (**\[OURS\]**: a target equal or
+//!   adjacent — an observed arc either way — to an earlier target).
+//! * Schedule (**\[OURS\]**): after every `k_cut` episodes once the goal has been reached,
 //!   until `n_opt_max` options exist or `max_failed_tries` tries in a row created none.
-//! * Segmented Q-Cut (§2.7 **\[MEM\]**/**\[OURS\]**, flag `segmented`): after an accepted cut of a
+//! * Segmented Q-Cut (**\[MEM\]**/**\[OURS\]**, flag `segmented`): after an accepted cut of a
 //!   segment, cut its sink side (super-source over `T_o`; sink the goal if inside, else the
 //!   farthest state) and its source side (the same source; sink the farthest state that is not a
 //!   tail of a cut arc), each on the induced subgraph with capacities `n(i, j) / n_Σ(i)` from the
@@ -41,7 +41,8 @@ use crate::maxflow::{DEFAULT_TOLERANCE, min_cut};
 use crate::options::GridOption;
 use crate::replay::{ReplaySettings, SubTask, learn_option_policy};
 
-/// Q-Cut's settings (ALGORITHMS §2.4–2.7; defaults §8, all **\[OURS\]**).
+/// Q-Cut's settings (`docs/algorithms.md#q-cut`; the defaults, all **\[OURS\]**, are listed in
+/// `docs/algorithms.md#constants`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QCutSettings {
@@ -57,16 +58,16 @@ pub struct QCutSettings {
     pub n_opt_max: usize,
     /// Stop trying after this many tries in a row created no option (5).
     pub max_failed_tries: usize,
-    /// Segmented Q-Cut (§2.7) on or off (on).
+    /// Segmented Q-Cut on or off (on).
     pub segmented: bool,
     /// Segmented Q-Cut: the deepest level of cuts, the whole graph being depth 1 (3).
     pub d_max: usize,
-    /// Further sinks to try, the farthest states from the source (0; §2.4 suggests 3).
+    /// Further sinks to try, the farthest states from the source (0: the primary sink only).
     pub extra_sinks: usize,
-    /// Residual capacities at or below this count as saturated (1e-12, §2.3).
+    /// Residual capacities at or below this count as saturated (1e-12; see [`crate::maxflow`]).
     pub tolerance: f64,
     /// Replay memory for the option policies: the last this many episodes (`null`: the whole
-    /// history, default, §2.5).
+    /// history, default).
     pub replay_episodes: Option<usize>,
 }
 
@@ -329,7 +330,7 @@ fn best_cut(
     Ok(Some(best.unwrap_or(primary)))
 }
 
-/// The cut procedure of §2.1 on the whole visited graph: the cut of the whole graph, then (if
+/// The cut procedure on the whole visited graph: the cut of the whole graph, then (if
 /// `segmented`) the recursive cuts of the segments. Returns every examined cut, in the order the
 /// options are proposed (depth first, sink side before source side).
 pub fn cut_procedure(
@@ -478,7 +479,7 @@ impl QCutDiscovery {
         &self.counts
     }
 
-    /// Whether the schedule has stopped for good (§2.6).
+    /// Whether the schedule has stopped for good.
     pub fn stopped(&self) -> bool {
         self.target_sets.len() >= self.settings.n_opt_max
             || self.failed_in_a_row >= self.settings.max_failed_tries

@@ -1,5 +1,5 @@
-//! Learning an option's policy by experience replay on stored transitions (Lin 1992; ALGORITHMS
-//! §1.5 — **\[MEM\]** for its use in Q-Cut and L-Cut, **\[OURS\]** for the details).
+//! Learning an option's policy by experience replay on stored transitions (Lin 1992;
+//! `docs/algorithms.md#option-replay` — **\[MEM\]** for its use in Q-Cut and L-Cut, **\[OURS\]** for the details).
 //!
 //! The option's sub-task over its initiation set `I_o` and target set `T_o`:
 //!
@@ -17,7 +17,7 @@
 //!   `α_replay` over the stored transitions with `s ∈ I_o`, each pass in reverse time order.
 //!
 //! `π_o(s) = argmax_a Q_o(s, a)`, ties broken by the given seeded RNG; a state of `I_o` without
-//! stored transitions gets a random action. The policy is then frozen (§1.5 **\[OURS\]**).
+//! stored transitions gets a random action. The policy is then frozen (**\[OURS\]**).
 
 use std::collections::BTreeMap;
 
@@ -38,7 +38,8 @@ pub enum ReplayMethod {
     ReverseSweeps,
 }
 
-/// The replay settings (ALGORITHMS §1.5; defaults §8, all **\[OURS\]**).
+/// The replay settings (the defaults, all **\[OURS\]**, are listed in
+/// `docs/algorithms.md#constants`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReplaySettings {

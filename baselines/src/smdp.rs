@@ -1,24 +1,26 @@
-//! SMDP ("macro") Q-learning over primitives and options (ALGORITHMS §1.3 **\[STD\]**: Sutton,
-//! Precup & Singh 1999; McGovern, Sutton & Fagg 1997), with the optional one-step updates inside
-//! options (§1.3 `update_primitives_inside_options`) and intra-option learning (§1.4).
+//! SMDP ("macro") Q-learning over primitives and options (`docs/algorithms.md#smdp-q-learning`;
+//! **\[STD\]**: Sutton, Precup & Singh 1999; McGovern, Sutton & Fagg 1997), with the optional
+//! one-step updates inside options (`update_primitives_inside_options`) and intra-option learning
+//! (`intra_option`).
 //!
 //! One episode ([`Agent::run_episode`]): from the start, at each decision point choose ε-greedily
 //! among `O(s)` = the primitives and the options with `s ∈ I_o`; run the choice until it ends
 //! (a primitive after one step; an option when `β_o(s') = 1`, at the goal, at the episode cap
-//! `T_max`, or after `k_max` steps, §1.1), then
+//! `T_max`, or after `k_max` steps), then
 //!
 //! ```text
 //! Q(s_t, o) ← Q(s_t, o) + α [ R + γ^k (1 − done) max_{o' ∈ O(s_{t+k})} Q(s_{t+k}, o') − Q(s_t, o) ]
 //! ```
 //!
-//! with `R = Σ_j γ^j r_{t+j+1}` (for a primitive, k = 1: the rule of §1.2). Every backup's max
+//! with `R = Σ_j γ^j r_{t+j+1}` (for a primitive, k = 1: one-step Q-learning). Every backup's max
 //! ranges over `O(s')`, options included (a primitive's one-step target too). `done` is 1 only at
 //! the goal, never for the time-out.
 //!
 //! When `intra_option` is on, after every primitive transition `(s, a, r, s')` every option with
-//! `s ∈ I_o` and `π_o(s) = a` — the executing one included — gets the intra-option update of
-//! §1.4; the SMDP update of the executing option is applied as well ("Macro-Q plus intra-option",
-//! §1.4 **\[MEM\]**).
+//! `s ∈ I_o` and `π_o(s) = a` — the executing one included — gets the intra-option update
+//! (its target bootstraps from `Q(s', o)` if `o` continues in `s'`, from `max_{O(s')} Q` if it
+//! terminates); the SMDP update of the executing option is applied as well ("Macro-Q plus intra-option",
+//! **\[MEM\]**).
 
 use rand::Rng;
 
@@ -100,7 +102,8 @@ impl Agent {
         self.q.max_over(s, buf)
     }
 
-    /// The per-primitive updates: §1.2 for `(s, a)` when `one_step`, and §1.4 when enabled.
+    /// The per-primitive updates: one-step Q-learning for `(s, a)` when `one_step`, and the
+    /// intra-option updates when enabled.
     fn primitive_updates(&mut self, tr: &Transition, one_step: bool, buf: &mut Vec<usize>) {
         let (alpha, gamma) = (self.settings.alpha, self.settings.gamma);
         let v_next = if tr.done {

@@ -1,5 +1,6 @@
-//! Q-Cut and L-Cut on random-walk experience (ALGORITHMS §10.2–10.3): the toy two 5×5 rooms, the
-//! shared 20×20 `two_rooms` map (the doorway asserted) and `obstacles` (reported only).
+//! Q-Cut and L-Cut (`docs/algorithms.md#q-cut`, `#l-cut`) on random-walk experience: the toy two
+//! 5×5 rooms, the shared 20×20 `two_rooms` map (the doorway asserted) and `obstacles` (reported
+//! only).
 //!
 //! `cargo test -p optinf-baselines --release --test cuts -- --nocapture` prints what each
 //! method finds.
@@ -17,7 +18,7 @@ use optinf_framework::rng::seeded;
 use rand::RngExt;
 
 /// Two 5×5 rooms joined by a door in the middle of the wall column (51 free cells), start
-/// top-left, goal bottom-right (ALGORITHMS §10.2).
+/// top-left, goal bottom-right.
 const TOY: &str = "S....#.....\n.....#.....\n...........\n.....#.....\n.....#....G\n";
 
 fn toy() -> GridWorld {
@@ -145,7 +146,7 @@ fn assert_doorway_cut(world: &GridWorld, wall_col: usize, cut: &CutCandidate) {
 
 #[test]
 fn q_cut_on_the_toy_two_rooms_cuts_the_doorway() {
-    // §10.2: 30 random-walk episodes from the top-left until the goal, s = start, t = goal.
+    // 30 random-walk episodes from the top-left until the goal, s = start, t = goal.
     let world = toy();
     let m = world.map();
     let (door, _, right) = doorway(&world, 5);
@@ -207,8 +208,9 @@ fn q_cut_on_the_toy_two_rooms_cuts_the_doorway() {
         }
     }
     println!("toy (|N_s|, |N_t|, c) over seeds 0..10: {sizes:?}");
-    // ALGORITHMS §10.2 reports |N_s| = 26, |N_t| = 25, c = 0.197 (target right of the door) for its
-    // seed; the cut before the door (25/26, target the door) has the same expected capacity 1/4.
+    // A reference run of this experiment, written independently of this crate, found |N_s| = 26,
+    // |N_t| = 25, c = 0.197 (target right of the door) for its seed; the cut before the door
+    // (25/26, target the door) has the same expected capacity 1/4.
     assert!(
         sizes.iter().any(|s| s.0 == 26) && sizes.iter().any(|s| s.0 == 25),
         "both doorway cuts occur"
@@ -218,7 +220,7 @@ fn q_cut_on_the_toy_two_rooms_cuts_the_doorway() {
 
 #[test]
 fn l_cut_on_the_toy_two_rooms_finds_the_door() {
-    // §10.3: 60 episodes of 300 random-walk steps from random starts, one local graph each.
+    // 60 episodes of 300 random-walk steps from random starts, one local graph each.
     let world = toy();
     let m = world.map();
     let (door, left, right) = doorway(&world, 5);
@@ -260,7 +262,7 @@ fn l_cut_on_the_toy_two_rooms_finds_the_door() {
             pos(&world, l.subgoals())
         );
         assert!([door, left, right].contains(&l.subgoals()[0]));
-        // Away from the doorway every ratio is small (§10.3: ≤ 0.05 with t_c = 0.05).
+        // Away from the doorway every ratio is small (the reference run: ≤ 0.05 with t_c = 0.05).
         for &s in &ranked {
             if ![door, left, right].contains(&s) {
                 assert!(

@@ -1,5 +1,5 @@
-//! The Dinic min cut against a brute-force minimum cut (ALGORITHMS §9: enumerate all 2^(n−2)
-//! cuts) on random directed graphs of at most 10 vertices with `f64` capacities.
+//! The Dinic min cut (`docs/algorithms.md#max-flow`) against a brute-force minimum cut (enumerate
+//! all 2^(n−2) cuts) on random directed graphs of at most 10 vertices with `f64` capacities.
 
 #![allow(clippy::unwrap_used)]
 
