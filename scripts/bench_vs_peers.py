@@ -3,9 +3,11 @@
 ratios (issue 8). Both sides run in the same session on the same machine: quote the ratios, not
 the absolute times (the machines are shared and noisy).
 
-Usage: scripts/bench_vs_peers.py [--quick] [--peers-dir /work/shared/bench] [--out DIR]
+Usage: scripts/bench_vs_peers.py [--quick] [--peers-dir PEERS] [--out DIR]
                                  [--skip-peers] [--skip-optinf]
 Writes DIR/optinf.jsonl, DIR/peers/*.log and DIR/table.md (default DIR: target/bench-vs-peers).
+PEERS is the folder of the peer benchmark scripts (run_peers.sh); they are not part of this
+repository, and the default is a folder shared/bench beside it.
 The peers' virtual environment is made by the peer script on first use (mushroom-rl, hmmlearn).
 """
 import argparse

@@ -8,7 +8,7 @@
 //!
 //! Elsewhere, and not repeated here: the graph errors with a test-only feature map
 //! (`tests/spec_graph.rs`), broken components under the conformance kit
-//! (`components/tests/broken_components.rs`), the data-file checks of `framework/src/data.rs`'s
+//! (`components/tests/broken_components/`), the data-file checks of `framework/src/data.rs`'s
 //! unit tests, and the grid-map errors of `envs/src/grid/map.rs`.
 
 #![allow(clippy::unwrap_used)]

@@ -14,7 +14,8 @@ use optinf_framework::spec::{EmSpec, InitSpec};
 use rand::{Rng, RngExt};
 use serde_json::json;
 
-/// Termination is evaluated at the NEW state s_t for the option active at t−1 (DESIGN §3).
+/// Termination is evaluated at the NEW state s_t for the option active at t−1
+/// (`docs/algorithms.md#option-model`).
 /// β(s=0) = 0, β(s=1) = 1; option 0 emits action 0, option 1 action 1. The data switches at step 2
 /// (state 1) and stays at step 3 (state 0): p = η(0) · β(s_2) η(1) · (1 − β(s_3)) = 0.25. Evaluating
 /// the termination at s_{t−1} instead makes the switch at step 2 impossible.

@@ -1,5 +1,6 @@
-//! The environment contract of the conformance kit (DESIGN §7) on every built-in environment,
-//! and on deliberately broken environments that must fail it with the expected messages.
+//! The environment contract of the conformance kit (stated in
+//! `optinf_framework::conformance::environment`) on every built-in environment, and on deliberately
+//! broken environments that must fail it with the expected messages.
 
 use optinf_framework::conformance::environment::{CHECKS, EnvironmentReport, check_environment};
 use optinf_framework::data::Action;

@@ -1,4 +1,5 @@
-//! Demonstration policies and the recorder (ALGORITHMS §7.1, §7.2).
+//! Demonstration policies and the recorder (`docs/algorithms.md#pendulum-demonstrator`,
+//! `#grid-demonstrator`).
 
 use optinf_envs::demos::{self, Demonstrator, PendulumDemonstrator};
 use optinf_envs::grid::GridWorld;

@@ -1,4 +1,4 @@
-//! Grid-world rules (paper Sect. 5.2.1, ALGORITHMS §7.2), map parsing, the shipped maps and the
+//! Grid-world rules (paper Sect. 5.2.1, `docs/algorithms.md#grid-worlds`), map parsing, the shipped maps and the
 //! solution of their known model.
 //!
 //! `cargo test -p optinf-envs --release --test grid -- --nocapture` prints the measured numbers.
@@ -342,8 +342,8 @@ fn bad_user_maps_are_refused_with_line_and_column() {
     }
 }
 
-/// The shipped maps: 20 × 20, start lower left, goal upper right, shortest path 38 (ALGORITHMS
-/// §7.2), and the optimum of their known model.
+/// The shipped maps: 20 × 20, start lower left, goal upper right, shortest path 38, and the optimum
+/// of their known model.
 #[test]
 fn shipped_maps_and_their_optimal_solutions() {
     for (kind, _, _) in NAMED_MAPS {

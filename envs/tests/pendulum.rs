@@ -1,4 +1,4 @@
-//! Physics of the pendulum swing-up (paper Sect. 5.1, ALGORITHMS §7.1, §10.4).
+//! Physics of the pendulum swing-up (paper Sect. 5.1, `docs/algorithms.md#pendulum`).
 //!
 //! Run with `cargo test -p optinf-envs --release --test pendulum -- --nocapture` to see the
 //! measured numbers.
@@ -198,8 +198,8 @@ fn holds_upright(data: &Dataset, i: usize) -> (bool, Option<usize>) {
 }
 
 /// The demonstration policy swings up and holds (|wrap θ| < 0.3 over each of the last 10 steps)
-/// in at least 19 of 20 seeded episodes; ALGORITHMS §10.4 reports first upright near step 38
-/// (paper Fig. 9a: ~40). We require the median first-upright step within ±10 % of 38.
+/// in at least 19 of 20 seeded episodes; an independent simulation of the same dynamics first
+/// reached upright near step 38 (paper Fig. 9a: ~40). We require the median first-upright step within ±10 % of 38.
 #[test]
 fn demonstrator_swings_up_and_holds() {
     let mut env = Pendulum::default();
@@ -240,8 +240,8 @@ fn demonstrator_swings_up_and_holds() {
     assert!(max_torque > 250.0, "largest recorded torque {max_torque}");
 }
 
-/// The rates over 100 episodes and with the noise doubled. ALGORITHMS §7.1 reports 100/100 and
-/// 99/100 (σ = 20) from an independent simulation. We require ≥ 95/100: if the true rate is
+/// The rates over 100 episodes and with the noise doubled. An independent simulation of the same
+/// dynamics gave 100/100 and 99/100 (σ = 20). We require ≥ 95/100: if the true rate is
 /// ≥ 0.99, fewer than 95 successes has probability P(Bin(100, 0.01) ≥ 6) ≈ 6e-4.
 #[test]
 fn demonstrator_rates_over_100_episodes() {

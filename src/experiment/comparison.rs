@@ -2,10 +2,10 @@
 //! (the RL loop of Table 1, one method per weighter) and the option-discovery baselines (Q-Cut,
 //! L-Cut) with flat Q-learning, every method on the same seeds.
 //!
-//! Protocols (kept as the paper and ALGORITHMS §1.6 state them, and reported with the results):
-//! the proposed method's episodes are the paper's 500-step episodes, so an episode that misses
-//! the goal counts 500 steps; the baselines' episodes run until the goal or T_max = 10 000
-//! primitive steps.
+//! Protocols (kept as the paper and `docs/algorithms.md#baselines` state them, and reported with
+//! the results): the proposed method's episodes are the paper's 500-step episodes, so an episode
+//! that misses the goal counts 500 steps; the baselines' episodes run until the goal or
+//! T_max = 10 000 primitive steps.
 
 use std::time::Instant;
 
