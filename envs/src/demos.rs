@@ -1,7 +1,8 @@
 //! Demonstration policies and the recorder that turns their episodes into a
 //! [`Dataset`] (the input of imitation learning, paper Sect. 5.1).
 //!
-//! * Pendulum ([`PendulumDemonstrator`], ALGORITHMS §7.1, after the paper's Fig. 2a): with
+//! * Pendulum ([`PendulumDemonstrator`], `docs/algorithms.md#pendulum-demonstrator`, after the
+//!   paper's Fig. 2a): with
 //!   E = ½ I θ̇² + m g l cos θ,
 //!   `u = −(k_p sin θ + k_d θ̇)` if E ≥ 0.9 m g l (the stabilising centre band), else
 //!   `u = +300` if θ̇ ≥ 0 and `−300` otherwise (the two accelerating bands); then
@@ -46,7 +47,7 @@ pub trait Demonstrator: Send + Debug {
     fn act(&mut self, observation: &[f64], rng: &mut dyn Rng) -> Result<Action>;
 }
 
-/// The settings of the pendulum's demonstrator (module docs; `docs/algorithms.md` §28): the
+/// The settings of the pendulum's demonstrator (module docs; `docs/algorithms.md#pendulum`): the
 /// `settings` of an experiment's `"data": {"type": "demonstrator", ...}` on `pendulum`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]

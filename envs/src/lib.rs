@@ -4,8 +4,8 @@
 //!
 //! | kind | what | module | settings |
 //! |---|---|---|---|
-//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, `docs/algorithms.md` §28) | [`pendulum`] | [`PendulumSettings`] |
-//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (`docs/algorithms.md` §29) | [`grid`] | [`TwoRoomsSettings`], [`CorridorsSettings`], [`ObstaclesSettings`] (each the rules, [`GridSettings`]) |
+//! | `pendulum` | the under-powered pendulum swing-up (Sect. 5.1, `docs/algorithms.md#pendulum`) | [`pendulum`] | [`PendulumSettings`] |
+//! | `two_rooms`, `corridors`, `obstacles` | the three grid worlds of Sect. 5.2.1 (`docs/algorithms.md#grid-worlds`) | [`grid`] | [`TwoRoomsSettings`], [`CorridorsSettings`], [`ObstaclesSettings`] (each the rules, [`GridSettings`]) |
 //! | `grid` | a grid world on any text map | [`grid`] | [`GridWorldSettings`] |
 //!
 //! [`demos`] holds the demonstration policies ([`PendulumDemoSettings`], [`GridDemoSettings`])

@@ -1,5 +1,5 @@
-//! `pendulum`: the under-powered pendulum swing-up of the paper's Sect. 5.1, exactly as
-//! ALGORITHMS §7.1 specifies it.
+//! `pendulum`: the under-powered pendulum swing-up of the paper's Sect. 5.1, with its constants
+//! (`docs/algorithms.md#pendulum`).
 //!
 //! # Dynamics
 //!
@@ -25,8 +25,8 @@
 //! # Spaces
 //!
 //! * Observation: the periodic representation `(sin θ, cos θ, θ̇)` as a `Box` with bounds
-//!   `[−1, 1] × [−1, 1] × [−b, b]`, b = `velocity_bound` (default 16 rad/s, ALGORITHMS §6.1: a
-//!   swing-up passes the bottom at about 15 rad/s). θ̇ is **not** clipped: the bound is only
+//!   `[−1, 1] × [−1, 1] × [−b, b]`, b = `velocity_bound` (default 16 rad/s: a swing-up
+//!   passes the bottom at about 15 rad/s). θ̇ is **not** clipped: the bound is only
 //!   declared, for feature maps that scale by it. A policy that spins the pendulum can exceed it.
 //! * Action: the commanded torque, a `Box(1)` with unbounded sides. Any finite value is accepted;
 //!   the plant caps it at ±u_max. Demonstrations record the commanded value, before the cap.
@@ -65,7 +65,7 @@ pub const KIND: &str = "pendulum";
 const FAST_PATH_MAX_ROTATION: f64 = 0.005;
 
 /// The settings of a `pendulum` environment, `{"type": "pendulum", ...}`: every physical
-/// constant is a field with the paper's default (see `docs/algorithms.md` §28).
+/// constant is a field with the paper's default (see `docs/algorithms.md#pendulum`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct PendulumSettings {

@@ -1,5 +1,5 @@
 //! `bias`: the input columns followed by a constant 1 — "the state observations, using only an
-//! additional constant offset" of the paper's sub-policies (Sect. 5.3).
+//! additional constant offset" of the paper's sub-policies (Sect. 5.2.2).
 //!
 //! Output order `[x_1, …, x_d, 1]`, width d + 1; output space: the input's bounds and [1, 1].
 //!

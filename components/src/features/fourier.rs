@@ -1,12 +1,13 @@
 //! `fourier`: the full coupled Fourier basis of order n (Konidaris, Osentoski & Thomas 2011;
-//! ALGORITHMS §6.1) — the paper's value-function features (Sect. 5.3, fifth order).
+//! `docs/algorithms.md#fourier-features`) — the paper's value-function features (Sect. 5.2.2,
+//! fifth order).
 //!
 //! # Scaling
 //! Each input is mapped to [0, 1] by the bounds of the input space (or of the optional `scale`
 //! field) and clipped: x̄_j = clip((x_j − low_j) / (high_j − low_j), 0, 1). An unbounded input
 //! dimension is refused with a spec error asking to bound the space or add a `scale` field.
 //! Angles should enter as (sin θ, cos θ) from a `periodic` node, not as the wrapped angle
-//! (ALGORITHMS §6.1 explains the discontinuity at θ = ±π).
+//! (the wrapped angle jumps by 2π at θ = ±π, which a Fourier basis of it would have to fit).
 //!
 //! # Feature order and count
 //! φ_c(x̄) = cos(π cᵀx̄) for every coefficient vector c ∈ {0, …, n}^d: (n + 1)^d features,

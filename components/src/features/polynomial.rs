@@ -5,7 +5,7 @@
 //!
 //! # Scaling
 //! Each input x_j is mapped to [−1, 1] by the bounds of the input space (or of the optional
-//! `scale` field): x̃_j = (x_j − (low_j + high_j)/2) / ((high_j − low_j)/2) (ALGORITHMS §6.2).
+//! `scale` field): x̃_j = (x_j − (low_j + high_j)/2) / ((high_j − low_j)/2) (`docs/algorithms.md#polynomial-features`).
 //! Inputs outside the bounds are not clipped: they extrapolate. An unbounded input dimension is
 //! refused with a spec error asking to bound the space or add
 //! `"scale": {"low": [...], "high": [...]}`.
@@ -19,7 +19,7 @@
 //! `x̃₁³, x̃₁²x̃₂, x̃₁x̃₂², x̃₂³` (10 in all).
 //!
 //! With `"cross_terms": false` only pure powers remain, degree-major:
-//! `[1, x̃₁…x̃_d, x̃₁²…x̃_d², …, x̃₁ⁿ…x̃_dⁿ]`, 1 + n·d features (ALGORITHMS' `SquaredDiag` for n = 2).
+//! `[1, x̃₁…x̃_d, x̃₁²…x̃_d², …, x̃₁ⁿ…x̃_dⁿ]`, 1 + n·d features.
 //!
 //! # Output space
 //! The box that interval arithmetic gives for every monomial when the inputs range over the

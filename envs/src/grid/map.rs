@@ -1,4 +1,4 @@
-//! Grid-world maps from text (ALGORITHMS §7.2): `#` obstacle, `.` free, `S` start, `G` goal, one
+//! Grid-world maps from text (`docs/algorithms.md#grid-worlds`): `#` obstacle, `.` free, `S` start, `G` goal, one
 //! line per row, every row of the same length, exactly one `S` and one `G`.
 //!
 //! Cells are numbered row-major from the top-left: the cell on line `r + 1`, column `c + 1` of

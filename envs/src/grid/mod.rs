@@ -1,4 +1,4 @@
-//! Grid worlds of the paper's Sect. 5.2.1 (`docs/algorithms.md` §29): [`map`] reads text maps,
+//! Grid worlds of the paper's Sect. 5.2.1 (`docs/algorithms.md#grid-worlds`): [`map`] reads text maps,
 //! [`world`] is the environment, [`value_iteration`] solves the known model, [`kinds`] holds the
 //! settings of the registered kinds.
 //!

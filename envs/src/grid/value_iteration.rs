@@ -1,5 +1,5 @@
 //! The known model of a grid world solved exactly, as the yardstick for learned policies
-//! (ALGORITHMS §1.6 "steps to goal"; §7.2 rules).
+//! (`docs/algorithms.md#value-iteration`).
 //!
 //! * [`expected_steps_to_goal`]: the stochastic-shortest-path problem "reach the goal in as few
 //!   expected steps as possible", E*(s) = 1 + min_a Σ_s' P(s'|s,a) E*(s'), E*(goal) = 0, by value

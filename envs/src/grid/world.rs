@@ -1,4 +1,4 @@
-//! The grid world of the paper's Sect. 5.2.1, with the rules of ALGORITHMS §7.2.
+//! The grid world of the paper's Sect. 5.2.1, with the rules of `docs/algorithms.md#grid-worlds`.
 //!
 //! * Observation: `Discrete(rows · cols)`, the agent's cell index, row-major from the top-left
 //!   ([`GridMap`]). Obstacle cells are indices the agent never occupies.
@@ -17,7 +17,7 @@
 //!   +1 (it is not a remaining step). Reaching the goal at step t therefore returns
 //!   −(t − 1) + (T − t) = T + 1 − 2t, exactly the undiscounted return of the paper's 500-step
 //!   episode, while the trajectory stops at the goal, so "steps to goal" is its length and learners
-//!   see a true terminal state (ALGORITHMS §1.2: `done` only at the goal). A discounted learner
+//!   see a true terminal state (`done` only at the goal, `docs/algorithms.md#transitions`). A discounted learner
 //!   sees the lump sum undiscounted; this is the price of not simulating idle steps.
 //! * Time limit: an episode that has not reached the goal after `steps` steps is `truncated`.
 //!   Reaching the goal on the last step counts as `terminated` (reward 0), not truncated.
@@ -37,8 +37,8 @@ use serde_json::{Value, json};
 
 use super::map::{Direction, GridMap};
 
-/// Where a failed move may go: the four adjacent cells, uniformly (ALGORITHMS §7.2, our reading
-/// of the paper's "neighbouring cells"). The intended direction is among them.
+/// Where a failed move may go: the four adjacent cells, uniformly (our reading of the paper's
+/// "neighbouring cells", `docs/algorithms.md#grid-worlds`). The intended direction is among them.
 pub const SLIP_DIRECTIONS: [Direction; 4] = Direction::ALL;
 
 /// The rules every grid world takes: the settings of the built-in maps' kinds
