@@ -53,11 +53,23 @@ pub fn registry() -> optinf_framework::Result<Registry> {
 pub fn registry_with_plugins<P: AsRef<std::path::Path>>(
     paths: &[P],
 ) -> optinf_framework::Result<Registry> {
+    Ok(registry_and_plugins(paths)?.0)
+}
+
+/// The built-in registry plus the kinds of the plugins at `paths`, and what was loaded (each
+/// library's path and SHA-256: loading a plugin runs its code, so a program says what it ran).
+pub fn registry_and_plugins<P: AsRef<std::path::Path>>(
+    paths: &[P],
+) -> optinf_framework::Result<(Registry, Vec<optinf_framework::plugin::LoadedPlugin>)> {
     let mut registry = registry()?;
+    let mut loaded = Vec::with_capacity(paths.len());
     for p in paths {
-        optinf_framework::plugin::load_plugin(p.as_ref(), &mut registry)?;
+        loaded.push(optinf_framework::plugin::load_plugin(
+            p.as_ref(),
+            &mut registry,
+        )?);
     }
-    Ok(registry)
+    Ok((registry, loaded))
 }
 
 /// Builds the model of `spec` over the spaces of `data` (unless the spec names its own), with

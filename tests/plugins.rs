@@ -601,6 +601,23 @@ fn a_spec_names_its_plugin_and_uses_its_kind() {
     assert!(v["success_rate"]["mean"].as_f64().unwrap() >= 0.8, "{v}");
     let model = std::fs::read_to_string(dir.join("run/models/options-3/seed-0.json")).unwrap();
     assert!(model.contains("bounded/squashed_gaussian"));
+    // What ran is on record and on the screen: the library's path and SHA-256.
+    let library = std::fs::canonicalize(lib("optinf_plugin_squashed_gaussian")).unwrap();
+    let sha = optinf_framework::plugin::file_sha256(&library).unwrap();
+    let recorded: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run/plugins.json")).unwrap())
+            .unwrap();
+    assert_eq!(recorded[0]["name"], "bounded", "{recorded}");
+    assert_eq!(recorded[0]["path"], json!(library), "{recorded}");
+    assert_eq!(recorded[0]["sha256"], json!(sha), "{recorded}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains(&format!(
+            "loaded plugin `bounded` from {}",
+            library.display()
+        )) && stderr.contains(&sha),
+        "{stderr}"
+    );
     // The command line's --plugin makes the kinds visible to `optinf list`.
     let list = Command::new(env!("CARGO_BIN_EXE_optinf"))
         .arg("--plugin")
@@ -714,4 +731,62 @@ fn plugin_check_catches_every_planted_bug_and_survives_a_crash_and_a_hang() {
     }
     assert!(table.contains("while calling `log_prob`"), "{table}");
     assert!(table.contains("while calling `fit`"), "{table}");
+}
+
+/// A run whose jobs of one variant fail (a plugin panics in every method) names each failed job
+/// by variant and seed, with the panic and the component, and keeps what the finished jobs
+/// produced: their records and models.
+#[test]
+fn a_failed_job_names_its_variant_and_seed_and_the_finished_jobs_are_kept() {
+    let spec_path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .join("experiments/pendulum-imitation-plugin.json");
+    let mut spec: Value =
+        serde_json::from_str(&std::fs::read_to_string(&spec_path).unwrap()).unwrap();
+    spec["plugins"] = json!([lib("optinf_test_plugin_misbehaving")]);
+    spec["model"]["em"]["iterations"] = json!(3);
+    spec["sweep"] = json!({
+        "name": "sub",
+        "path": "/model/sub_policy",
+        "values": [
+            {"type": "linear_gaussian", "features": "lin"},
+            {"type": "misbehaving/panicky", "features": "lin"}
+        ],
+        "labels": ["gaussian", "panicky"]
+    });
+    spec["quick"] = json!({"seeds": 2, "evaluation": {"rollouts": 2}});
+    let dir = std::env::temp_dir().join(format!("optinf-failed-job-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec_file = dir.join("spec.json");
+    std::fs::write(&spec_file, spec.to_string()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_optinf"))
+        .args(["run", "--quick", "--out"])
+        .arg(dir.join("run"))
+        .arg(&spec_file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    for seed in 0..2 {
+        assert!(
+            stderr.contains(&format!("job sub-panicky/seed-{seed}: ")),
+            "{stderr}"
+        );
+        // The finished jobs of the other variant: their records and models are kept.
+        let run = dir.join("run");
+        assert!(
+            run.join(format!("jobs/sub-gaussian/seed-{seed}.json"))
+                .is_file()
+        );
+        let model =
+            std::fs::read_to_string(run.join(format!("models/sub-gaussian/seed-{seed}.json")))
+                .unwrap();
+        assert!(model.contains("linear_gaussian"), "{model}");
+    }
+    assert!(
+        stderr.contains("misbehaving/panicky") && stderr.contains("panicked"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("2 of 4 jobs failed"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

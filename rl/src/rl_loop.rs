@@ -14,7 +14,7 @@ use std::time::Instant;
 use optinf_framework::data::{Dataset, Trajectory};
 use optinf_framework::em::{EmWarning, Silent, run_em};
 use optinf_framework::env::Environment;
-use optinf_framework::error::{Result, SpecError};
+use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::model::ModelParameters;
 use optinf_framework::policy::ActionMode;
 use optinf_framework::rng::{seeded, streams};
@@ -362,6 +362,8 @@ pub fn run_rl_from(
         mut recent,
     } = progress;
     for l in reports.len()..settings.iterations {
+        // Every failure of an iteration names it.
+        let at = |e: Error| e.within(format!("RL iteration {}", l + 1));
         let base = TRAIN_BASE + ((l as u64) << 20);
         let episodes = sample_episodes(
             model,
@@ -370,7 +372,8 @@ pub fn run_rl_from(
             seed,
             base,
             ActionMode::Sample,
-        )?;
+        )
+        .map_err(at)?;
         let training = EpisodeStats::of(&episodes, k);
         if recent.len() == settings.reuse {
             recent.pop_front();
@@ -380,17 +383,24 @@ pub fn run_rl_from(
             obs.clone(),
             act.clone(),
             recent.iter().flatten().cloned().collect(),
-        )?;
+        )
+        .map_err(|e| at(e.into()))?;
         let mut rng = seeded(seed, WEIGHTER_BASE + l as u64);
-        let weights = weighter.weights(&batch, model, &mut rng)?;
+        let weights = weighter
+            .weights(&batch, model, &mut rng)
+            .map_err(|e| at(e.within(format!("weighter `{}`", weighter.kind()))))?;
         let before = model.snapshot();
-        let mut outcome = run_em(model, &batch, Some(&weights), &em, &mut Silent)?;
+        let mut outcome = run_em(model, &batch, Some(&weights), &em, &mut Silent).map_err(at)?;
         if settings.damping < 1.0 {
             let after = model.snapshot();
-            model.restore(&mix(&after, &before, settings.damping))?;
+            model
+                .restore(&mix(&after, &before, settings.damping))
+                .map_err(at)?;
             // Score the batch under the damped model that the next iteration samples from.
-            let prepared = optinf_framework::em::PreparedData::new(model, &batch)?;
-            let ll = optinf_framework::em::e_step(model, &prepared)?.log_likelihood;
+            let prepared = optinf_framework::em::PreparedData::new(model, &batch).map_err(at)?;
+            let ll = optinf_framework::em::e_step(model, &prepared)
+                .map_err(at)?
+                .log_likelihood;
             if let Some(last) = outcome.history.last_mut() {
                 last.log_likelihood = ll;
             }
@@ -406,7 +416,8 @@ pub fn run_rl_from(
                 seed,
                 EVALUATION_BASE + ((l as u64) << 20),
                 ActionMode::Sample,
-            )?;
+            )
+            .map_err(at)?;
             Some(EpisodeStats::of(&eval, k))
         } else {
             None

@@ -1,11 +1,19 @@
 //! The RL loop of Table 1 on a small grid world with a reward-to-go weighter: the policy improves,
-//! and a run is a function of its seed.
+//! a run is a function of its seed, and a failure names the RL iteration and the component.
 
 #![allow(clippy::unwrap_used)]
 
-use nalgebra::DVector;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nalgebra::{DMatrix, DVector};
+use optinf_components::CategoricalSubPolicy;
+use optinf_framework::component::{
+    ComponentContext, FitReport, Parametric, SampleWeights, SubPolicy,
+};
+use optinf_framework::data::{Action, Actions};
 use optinf_framework::em::initialize;
-use optinf_framework::registry::{EnvironmentContext, Registry};
+use optinf_framework::registry::{EnvironmentContext, Origin, Params, Registry};
+use optinf_framework::space::Space;
 use optinf_framework::spec::InitSpec;
 use optinf_framework::weighter::ModelView;
 use optinf_framework::{Dataset, OptionModel, Result, RlWeights, Weighter};
@@ -60,7 +68,24 @@ fn registry() -> Registry {
 }
 
 fn run(seed: u64, iterations: usize) -> Vec<optinf_rl::rl_loop::RlIteration> {
-    let reg = registry();
+    run_with(
+        &registry(),
+        "categorical",
+        &mut RewardToGo { beta: 5.0 },
+        seed,
+        iterations,
+    )
+    .unwrap()
+}
+
+/// The loop on the 6×6 grid with sub-policies of `sub_policy`'s kind and the weighter `w`.
+fn run_with(
+    reg: &Registry,
+    sub_policy: &str,
+    w: &mut dyn Weighter,
+    seed: u64,
+    iterations: usize,
+) -> Result<Vec<optinf_rl::rl_loop::RlIteration>> {
     let env_spec = json!({"map_text": MAP, "steps": 100});
     let make_env = || {
         reg.build_environment(
@@ -76,12 +101,12 @@ fn run(seed: u64, iterations: usize) -> Vec<optinf_rl::rl_loop::RlIteration> {
         "options": 2,
         "activation": {"type": "tabular"},
         "termination": {"type": "tabular", "init_prob": 0.5},
-        "sub_policy": {"type": "categorical"}
+        "sub_policy": {"type": sub_policy}
     });
     let spec = OptionModel::parse_spec(&spec.to_string(), "test").unwrap();
     let mut model = OptionModel::build(
         &spec,
-        &reg,
+        reg,
         Some(&env.observation_space()),
         Some(&env.action_space()),
     )
@@ -97,16 +122,9 @@ fn run(seed: u64, iterations: usize) -> Vec<optinf_rl::rl_loop::RlIteration> {
         evaluation_every: 0,
         evaluation_episodes: 20,
     };
-    let mut w = RewardToGo { beta: 5.0 };
-    run_rl(
-        &mut model,
-        &make_env,
-        &mut w,
-        &settings,
-        seed,
-        &mut |_: &_| Ok(()),
-    )
-    .unwrap()
+    run_rl(&mut model, &make_env, w, &settings, seed, &mut |_: &_| {
+        Ok(())
+    })
 }
 
 #[test]
@@ -138,4 +156,145 @@ fn a_run_is_a_function_of_its_seed() {
     }
     let c = run(6, 3);
     assert_ne!(a[0].training, c[0].training);
+}
+
+/// A weighter that fails on its `fail_on`-th call.
+#[derive(Debug)]
+struct FailsOnCall {
+    calls: usize,
+    fail_on: usize,
+}
+
+impl Weighter for FailsOnCall {
+    fn kind(&self) -> &str {
+        "fails_on_call"
+    }
+    fn weights(
+        &mut self,
+        batch: &Dataset,
+        m: &dyn ModelView,
+        r: &mut dyn Rng,
+    ) -> Result<RlWeights> {
+        self.calls += 1;
+        if self.calls == self.fail_on {
+            return Err(optinf_framework::Error::input(
+                "the weights",
+                "planted failure",
+            ));
+        }
+        RewardToGo { beta: 5.0 }.weights(batch, m, r)
+    }
+    fn to_spec(&self) -> Value {
+        json!({})
+    }
+}
+
+/// A categorical sub-policy whose `fit` fails on its third call (the counter is shared by the
+/// options, so the third fit is option 0's in the second RL iteration: one EM iteration fits
+/// options 0 and 1 once each).
+#[derive(Debug)]
+struct FailsOnThirdFit(CategoricalSubPolicy, std::sync::Arc<AtomicUsize>);
+
+impl Parametric for FailsOnThirdFit {
+    fn kind(&self) -> &str {
+        "fails_on_third_fit"
+    }
+    fn to_spec(&self) -> Value {
+        self.0.to_spec()
+    }
+    fn parameters(&self) -> Vec<f64> {
+        self.0.parameters()
+    }
+    fn set_parameters(&mut self, p: &[f64]) -> Result<()> {
+        self.0.set_parameters(p)
+    }
+}
+
+impl SubPolicy for FailsOnThirdFit {
+    fn input_dim(&self) -> usize {
+        self.0.input_dim()
+    }
+    fn log_prob(&self, phi: &DMatrix<f64>, actions: &Actions) -> Result<DVector<f64>> {
+        self.0.log_prob(phi, actions)
+    }
+    fn sample(&self, phi_row: &[f64], rng: &mut dyn Rng) -> Result<Action> {
+        self.0.sample(phi_row, rng)
+    }
+    fn mean_action(&self, phi_row: &[f64]) -> Result<Action> {
+        self.0.mean_action(phi_row)
+    }
+    fn fit(
+        &mut self,
+        phi: &DMatrix<f64>,
+        actions: &Actions,
+        weights: SampleWeights<'_>,
+    ) -> Result<FitReport> {
+        if self.1.fetch_add(1, Ordering::SeqCst) == 2 {
+            return Err(optinf_framework::Error::input("the fit", "planted failure"));
+        }
+        self.0.fit(phi, actions, weights)
+    }
+    fn perturb(&mut self, rng: &mut dyn Rng, scale: f64) -> Result<()> {
+        self.0.perturb(rng, scale)
+    }
+}
+
+#[test]
+fn a_failure_names_the_rl_iteration_and_the_weighter() {
+    let e = run_with(
+        &registry(),
+        "categorical",
+        &mut FailsOnCall {
+            calls: 0,
+            fail_on: 3,
+        },
+        1,
+        5,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("RL iteration 3")
+            && e.contains("weighter `fails_on_call`")
+            && e.contains("planted failure"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_failure_in_the_m_step_names_the_rl_iteration_and_the_option() {
+    let mut reg = registry();
+    let fits = std::sync::Arc::new(AtomicUsize::new(0));
+    let shared = fits.clone();
+    reg.registrar(Origin::built_in("rl_loop test"))
+        .sub_policy(
+            "fails_on_third_fit",
+            "fit fails on its third call",
+            move |_: &Params<'_>, c: &ComponentContext| {
+                let Space::Discrete { n } = c.action_space else {
+                    unreachable!("the grid's actions are discrete")
+                };
+                Ok(Box::new(FailsOnThirdFit(
+                    CategoricalSubPolicy::uniform(n, c.input_space.dim(), 0.01),
+                    shared.clone(),
+                )) as Box<dyn SubPolicy>)
+            },
+        )
+        .unwrap();
+    let e = run_with(
+        &reg,
+        "fails_on_third_fit",
+        &mut RewardToGo { beta: 5.0 },
+        1,
+        5,
+    )
+    .unwrap_err()
+    .to_string();
+    assert_eq!(fits.load(Ordering::SeqCst), 3);
+    assert!(
+        e.contains("RL iteration 2")
+            && e.contains("M-step of option 0, sub_policy[0]")
+            && e.contains("planted failure"),
+        "{e}"
+    );
 }

@@ -57,6 +57,23 @@ impl<'p> RunDriver<'p> {
             folder.write_json("spec.json", &prepared.value)?;
             folder
         };
+        if !prepared.plugins.is_empty() {
+            // What ran: each library's path and SHA-256 (a resume records what it loaded).
+            let plugins: Vec<Value> = prepared
+                .plugins
+                .iter()
+                .map(|p| {
+                    json!({
+                        "name": p.name,
+                        "path": p.path,
+                        "sha256": p.sha256,
+                        "framework_version": p.framework_version,
+                        "kinds": p.kinds.iter().map(|k| &k.kind).collect::<Vec<_>>(),
+                    })
+                })
+                .collect();
+            folder.write_json("plugins.json", &plugins)?;
+        }
         Ok(RunDriver {
             prepared,
             folder,
@@ -87,7 +104,8 @@ impl<'p> RunDriver<'p> {
             .collect()
     }
 
-    /// Saves the record of job `id` (atomically) and drops the job's checkpoint. A record of a
+    /// Saves the record of job `id` (atomically) and its model and rollouts, and drops the job's
+    /// checkpoint. A record of a
     /// job the plan does not hold, or whose variant and seed are not the job's, is refused.
     pub fn save(&self, id: &str, record: &JobRecord) -> Result<()> {
         let job = self.prepared.job(id)?;
@@ -104,6 +122,17 @@ impl<'p> RunDriver<'p> {
         }
         self.folder
             .write_text(&format!("jobs/{id}.json"), &record.to_json_string())?;
+        // The model of a finished job is kept at once, so that a run whose other jobs fail
+        // still holds it (finish writes the same bytes again).
+        match record {
+            JobRecord::Imitation(r) => {
+                self.write_model_and_rollouts(&r.variant, r.seed, &r.model, r.rollouts.as_ref())?
+            }
+            JobRecord::Reinforcement(r) => {
+                self.write_model_and_rollouts(&r.variant, r.seed, &r.model, r.rollouts.as_ref())?
+            }
+            JobRecord::Comparison(_) => {}
+        }
         let _ = std::fs::remove_file(self.checkpoint_path(id));
         Ok(())
     }

@@ -48,6 +48,11 @@ use spec::{DataSource, ExperimentKind, ExperimentSpec, merge_patch};
 /// Hears the progress of a run: the CLI draws a progress bar and prints warnings from it, the
 /// Python package reports to its caller. Called from the threads that run the jobs.
 pub trait RunObserver: Send + Sync {
+    /// The plugin libraries the run loaded (their code runs in this process).
+    fn plugins_loaded(&self, plugins: &[optinf_framework::plugin::LoadedPlugin]) {
+        let _ = plugins;
+    }
+
     /// The plan: `jobs` in all, of which `pending` have no record yet.
     fn planned(&self, jobs: usize, pending: usize) {
         let _ = (jobs, pending);
@@ -235,7 +240,7 @@ impl Experiment {
             .iter()
             .map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone()))
             .collect();
-        let registry = crate::registry_with_plugins(&all)?;
+        let (registry, plugins) = crate::registry_and_plugins(&all)?;
         value["plugins"] = json!(all);
         let variants = plan::variants(&spec, &value, parse_spec).map_err(in_spec)?;
         check_variants(&registry, &variants).map_err(in_spec)?;
@@ -250,6 +255,7 @@ impl Experiment {
             variants,
             jobs,
             registry,
+            plugins,
             file_data,
         })
     }
@@ -263,6 +269,7 @@ impl Experiment {
         let driver = RunDriver::start(&prepared, options)?;
         let pending = driver.pending();
         if let Some(o) = &options.observer {
+            o.plugins_loaded(&prepared.plugins);
             o.planned(prepared.jobs.len(), pending.len());
         }
         let failures: Vec<(String, Error)> = pending
@@ -333,6 +340,9 @@ pub struct Prepared {
     pub jobs: Vec<Job>,
     /// The built-in kinds and the plugins' kinds.
     pub registry: Registry,
+    /// The plugin libraries loaded (path and SHA-256 each); the run folder records them in
+    /// `plugins.json`.
+    pub plugins: Vec<optinf_framework::plugin::LoadedPlugin>,
     file_data: Option<Dataset>,
 }
 

@@ -28,7 +28,10 @@ pub fn run(
     let spec = OptionModel::read_spec(spec_path)?;
     let mut all = plugins.to_vec();
     all.extend(optinf::resolve_plugins(spec_path, &spec.plugins));
-    let registry = optinf::registry_with_plugins(&all)?;
+    let (registry, loaded) = optinf::registry_and_plugins(&all)?;
+    if !quiet {
+        super::run::print_loaded(&loaded);
+    }
     let data = Dataset::read(data_path)?;
     let mut model = OptionModel::for_data(&spec, &registry, &data)
         .map_err(|e| e.within(spec_path.display()))?;

@@ -33,7 +33,23 @@ impl Progress {
     }
 }
 
+/// The line `optinf` prints for each plugin library it loads (on stderr).
+pub fn print_loaded(plugins: &[optinf_framework::plugin::LoadedPlugin]) {
+    for p in plugins {
+        eprintln!(
+            "loaded plugin `{}` from {} (sha256 {}); its code runs in this process",
+            p.name,
+            p.path.display(),
+            p.sha256
+        );
+    }
+}
+
 impl RunObserver for Progress {
+    fn plugins_loaded(&self, plugins: &[optinf_framework::plugin::LoadedPlugin]) {
+        self.bar.suspend(|| print_loaded(plugins));
+    }
+
     fn planned(&self, jobs: usize, pending: usize) {
         self.bar.set_length(jobs as u64);
         self.bar.set_position((jobs - pending) as u64);

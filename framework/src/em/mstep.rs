@@ -254,7 +254,8 @@ pub fn m_step(
         let phi = data.features().get(node);
         let sw = SampleWeights::with_mass(&values, mass);
         let actions = data.actions();
-        let report = damped(model.sub_policy_mut(o), alpha, |c| c.fit(phi, actions, sw))?;
+        let report = damped(model.sub_policy_mut(o), alpha, |c| c.fit(phi, actions, sw))
+            .map_err(|e| e.within(format!("M-step of option {o}, sub_policy[{o}]")))?;
         for note in &report.notes {
             match note {
                 FitNote::VarianceAtFloor {
@@ -309,7 +310,8 @@ pub fn m_step(
         let sw = SampleWeights::with_mass(&values, mass);
         let report = damped(model.termination_mut(o), alpha, |c| {
             c.fit(phi, &targets, sw)
-        })?;
+        })
+        .map_err(|e| e.within(format!("M-step of option {o}, termination[{o}]")))?;
         term_reports.push(report);
     }
 
@@ -336,7 +338,8 @@ pub fn m_step(
         let sw = SampleWeights::with_mass(&values, mass);
         damped(model.activation_mut(), alpha, |c| {
             c.fit(phi, &act_targets, sw)
-        })?
+        })
+        .map_err(|e| e.within("M-step, activation"))?
     };
     Ok(MStepReport {
         kept_options,
