@@ -14,10 +14,11 @@
 //! when the weighter is built). ALGORITHMS §5.4 explains why `mean` fails on the grid worlds.
 
 use nalgebra::DMatrix;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// The baseline V(s) subtracted from Q(s,a) (ALGORITHMS §5.4).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ValueBaseline {
     /// V(s) = max_a Q(s,a) (weights ≤ 1).

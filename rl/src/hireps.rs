@@ -33,54 +33,77 @@ use std::collections::BTreeMap;
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
 
-use optinf_framework::error::{Error, Result};
+use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::settings::{KindSettings, family};
 use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::dual::{DualOptions, DualSolver, HiRepsProblem, HiRepsSolution};
 use crate::invalid_params;
 use crate::reps::{
-    default_epsilon, default_lambda_v, default_max_iterations, default_tolerance, validate_common,
-    value_feature_differences,
+    check_common, check_discount, default_epsilon, default_lambda_v, default_max_iterations,
+    default_tolerance, value_feature_differences,
 };
 use crate::transitions::Transitions;
+
+/// The registered kind.
+const KIND: &str = "hireps";
 
 /// Default c_κ of κ = c_κ · H̄_old.
 pub const DEFAULT_KAPPA_FACTOR: f64 = 0.9;
 
-/// The settings of `hireps`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of a `hireps` weighter: `{"type": "hireps", "value_features": node, ...}`;
+/// its `check` refuses values out of range with what to write instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HiRepsSettings {
-    /// The feature node of the value function V(s) = vᵀφ(s).
+    /// The feature node φ of the model's feature graph for the value function V(s) = vᵀφ(s)
+    /// (the paper: a Fourier basis). Required.
+    #[schemars(length(min = 1))]
     pub value_features: String,
-    /// KL bound ε > 0.
+    /// The KL bound ε (EM form) of the new distribution over samples and options, in nats: a
+    /// finite number > 0. Default 0.5 (try 0.1–1.0).
     #[serde(default = "default_epsilon")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub epsilon: f64,
-    /// A fixed entropy bound κ ≥ 0.
+    /// A fixed bound κ on the expected cross-entropy of the responsibilities, in nats: a
+    /// finite number ≥ 0. Optional (give either `kappa` or `kappa_factor`): absent,
+    /// κ = `kappa_factor` · H̄_old.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0.0))]
     pub kappa: Option<f64>,
-    /// c_κ > 0 of κ = c_κ · H̄_old (default 0.9 when `kappa` is absent).
+    /// c_κ of κ = c_κ · H̄_old, H̄_old the mean entropy of the E-step responsibilities: a
+    /// finite number > 0. Optional: absent, 0.9 when `kappa` is absent too.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub kappa_factor: Option<f64>,
-    /// Ridge λ_v ≥ 0 on v.
+    /// The ridge λ_v on v, in the units of the features scaled to unit variance: a finite
+    /// number ≥ 0. Default 1e-6.
     #[serde(default = "default_lambda_v")]
+    #[schemars(range(min = 0.0))]
     pub lambda_v: f64,
-    /// Stop when the dual's gradient is below this (∞-norm).
+    /// The dual's solver stops when its gradient is below this (∞-norm): a finite number > 0.
+    /// Default 1e-6.
     #[serde(default = "default_tolerance")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub tolerance: f64,
-    /// Iteration cap of the dual's solver, per solve.
+    /// The most iterations of the dual's solver, per solve: an integer ≥ 1. Default 1000.
     #[serde(default = "default_max_iterations")]
+    #[schemars(range(min = 1))]
     pub max_iterations: usize,
-    /// The dual's solver: `"newton"` (default) or `"lbfgs"`.
+    /// The dual's solver: `newton` (damped Newton with the exact Hessian) or `lbfgs`. Default
+    /// `newton`.
     #[serde(default)]
     pub solver: DualSolver,
-    /// γ of the discounted-with-resets value constraint (see [`crate::reps::RepsSettings::discount`]).
+    /// γ of the discounted-with-resets value constraint, as the `discount` of `reps`
+    /// (`docs/algorithms.md` §24): in (0, 1]. Optional: absent, the average-reward form.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub discount: Option<f64>,
 }
 
@@ -127,19 +150,30 @@ impl HiRepsSettings {
         }
     }
 
-    /// Checks every setting; the message says what to change.
+    /// Checks every setting ([`KindSettings::check`]); the message says what to change.
     pub fn validate(&self, place: &str) -> Result<()> {
-        validate_common(
+        Ok(self.check(place)?)
+    }
+}
+
+impl KindSettings for HiRepsSettings {
+    type Family = family::Weighter;
+    const KIND: &'static str = KIND;
+
+    /// The settings shared with REPS, and at most one of `kappa` (≥ 0) and `kappa_factor`
+    /// (> 0).
+    fn check(&self, place: &str) -> Result<(), SpecError> {
+        check_common(
             place,
-            "hireps",
+            KIND,
             &self.value_features,
             self.epsilon,
             self.lambda_v,
             self.tolerance,
             self.max_iterations,
         )?;
-        crate::reps::validate_discount(place, "hireps", self.discount)?;
-        let bad = |m: String| Err(invalid_params(place, "hireps", m));
+        check_discount(place, KIND, self.discount)?;
+        let bad = |m: String| Err(invalid_params(place, KIND, m));
         match (self.kappa, self.kappa_factor) {
             (Some(_), Some(_)) => bad(
                 "give either kappa (a fixed bound) or kappa_factor (κ = c_κ · H̄_old), not both"
@@ -212,14 +246,29 @@ impl HiReps {
         settings.validate(place)?;
         Ok(HiReps {
             settings,
-            place: format!("{place} (hireps)"),
+            place: format!("{place} ({KIND})"),
         })
     }
 
-    /// The registry factory.
+    /// The weighter that `settings` describe in the context `ctx` (the settings' own checks,
+    /// [`HiRepsSettings`]; HiREPS reads any spaces and any number of options); spec errors name
+    /// the place and the field.
+    pub fn from_settings(settings: HiRepsSettings, ctx: &WeighterContext) -> Result<Self> {
+        HiReps::new(settings, &ctx.place)
+    }
+
+    /// The untyped registry factory: the spec object's fields parsed as [`HiRepsSettings`],
+    /// then [`HiReps::from_settings`].
     pub fn build(params: &Params<'_>, ctx: &WeighterContext) -> Result<Box<dyn Weighter>> {
-        let settings: HiRepsSettings = params.parse()?;
-        Ok(Box::new(HiReps::new(settings, &ctx.place)?))
+        Ok(Box::new(HiReps::from_settings(params.parse()?, ctx)?))
+    }
+
+    /// The typed registry factory: [`HiReps::from_settings`], boxed.
+    pub(crate) fn boxed(
+        settings: HiRepsSettings,
+        ctx: &WeighterContext,
+    ) -> Result<Box<dyn Weighter>> {
+        Ok(Box::new(HiReps::from_settings(settings, ctx)?))
     }
 
     /// The settings.
@@ -267,7 +316,7 @@ impl HiReps {
 
 impl Weighter for HiReps {
     fn kind(&self) -> &str {
-        "hireps"
+        KIND
     }
 
     fn weights(

@@ -5,12 +5,40 @@
 //! step, which the M-step multiplies into every sample weight (Sect. 3.2). [`register`] adds them
 //! to a registry, exactly as a plugin would; a spec chooses one by kind.
 //!
-//! | kind | module | what | spec § |
-//! |---|---|---|---|
-//! | `q_learning` | [`q_learning`] | tabular Q-learning, w = exp((Q − V)/η) | Sect. 3.1; ALGORITHMS §1.2, §5.3–5.4 |
-//! | `lspi` | [`lspi`] | LSTDQ / LSPI on tabular or feature-node features, same Q → w | Sect. 3.1; ALGORITHMS §5.1–5.2, §5.4 |
-//! | `reps` | [`reps`] | step-based REPS with value features, KL bound ε | ALGORITHMS §4.1 |
-//! | `hireps` | [`hireps`] | HiREPS: KL bound ε and entropy bound κ on the responsibilities | Eq. 19–20; ALGORITHMS §4.2 |
+//! | kind | module | what | settings | docs |
+//! |---|---|---|---|---|
+//! | `q_learning` | [`q_learning`] | tabular Q-learning, w = exp((Q − V)/η) | [`QLearningSettings`] | Sect. 3.1; `docs/algorithms.md` §21–22 |
+//! | `lspi` | [`lspi`] | LSTDQ / LSPI on tabular or feature-node features, same Q → w | [`LspiSettings`] | Sect. 3.1; `docs/algorithms.md` §21, §23 |
+//! | `reps` | [`reps`] | step-based REPS with value features, KL bound ε | [`RepsSettings`] | `docs/algorithms.md` §24 |
+//! | `hireps` | [`hireps`] | HiREPS: KL bound ε and entropy bound κ on the responsibilities | [`HiRepsSettings`] | Eq. 19–20; `docs/algorithms.md` §25 |
+//!
+//! Each kind's settings struct holds the fields of its spec object (besides `"type"`), with the
+//! same names and defaults; its doc comments are the descriptions of its JSON Schema. The
+//! registry parses a spec object into it and checks it before the factory runs; a Rust program
+//! builds a weighter from it, here through the registry (or directly, e.g.
+//! [`QLearning::from_settings`]):
+//!
+//! ```
+//! use optinf_framework::conformance::plugin::StandInModel;
+//! use optinf_framework::registry::{Registry, WeighterContext};
+//! use optinf_framework::{Actions, Dataset, Space, Trajectory, rng::seeded, settings::KindSettings};
+//! use optinf_rl::QLearningSettings;
+//!
+//! let mut registry = Registry::new();
+//! optinf_rl::register(&mut registry).unwrap();
+//! let settings = QLearningSettings { alpha: 0.5, ..Default::default() };
+//! let (observation_space, action_space) = (Space::discrete(2), Space::discrete(2));
+//! let ctx = WeighterContext { place: "weighter".into(), options: 1, observation_space, action_space };
+//! let spec = serde_json::to_value(&settings).unwrap(); // {"alpha": 0.5, "gamma": 0.99, ...}
+//! let mut weighter = registry.build_weighter(QLearningSettings::KIND, &spec, &ctx).unwrap();
+//! // Two steps in state 0: action 1 earns 1, then action 0 (the last step: no successor).
+//! let steps = Trajectory::from_rows(&[vec![0.0], vec![0.0]], Actions::Discrete(vec![1, 0]));
+//! let steps = steps.unwrap().with_rewards(vec![1.0, 0.0]).unwrap();
+//! let batch = Dataset::new(Space::discrete(2), Space::discrete(2), vec![steps]).unwrap();
+//! // Q-learning reads no model: a stand-in gives the spaces.
+//! let w = weighter.weights(&batch, &StandInModel::new(&ctx), &mut seeded(0, 0)).unwrap();
+//! assert_eq!(w.log_weights[0].as_slice(), [0.0, -0.5]); // (Q − max_a Q)/η, Q(0, 1) = 0.5
+//! ```
 //!
 //! Building blocks, public so that they can be tested and reused without a model:
 //! [`transitions`] (the (s, a, r, s', done) samples of a batch), [`advantage`] (Q → log-weights and
@@ -40,7 +68,7 @@ pub mod reps;
 pub mod transitions;
 
 use optinf_framework::data::Dataset;
-use optinf_framework::error::{DataError, Error, SpecError};
+use optinf_framework::error::{DataError, SpecError};
 use optinf_framework::registry::{Origin, Registry};
 use optinf_framework::space::Space;
 
@@ -51,40 +79,36 @@ pub use q_learning::{QLearning, QLearningSettings};
 pub use reps::{Reps, RepsSettings};
 pub use transitions::Transitions;
 
-/// Registers this crate's weighters.
+/// Registers this crate's weighters, each with its settings struct (the registry parses and
+/// checks a spec object into it before the factory runs, and publishes its JSON Schema).
 pub fn register(registry: &mut Registry) -> optinf_framework::Result<()> {
     let mut r = registry.registrar(Origin::built_in("optinf-rl"));
-    r.weighter(
-        "q_learning",
+    r.typed_weighter::<QLearningSettings>(
         "tabular Q-learning over the batch (persistent Q-table), w = exp((Q − V)/η)",
-        q_learning::QLearning::build,
+        QLearning::boxed,
     )?;
-    r.weighter(
-        "lspi",
+    r.typed_weighter::<LspiSettings>(
         "least-squares policy iteration on tabular or feature-node features, w = exp((Q − V)/η)",
-        lspi::Lspi::build,
+        Lspi::boxed,
     )?;
-    r.weighter(
-        "reps",
+    r.typed_weighter::<RepsSettings>(
         "step-based REPS: w ∝ exp(δ_v/η) under a KL bound ε, value features from a node",
-        reps::Reps::build,
+        Reps::boxed,
     )?;
-    r.weighter(
-        "hireps",
+    r.typed_weighter::<HiRepsSettings>(
         "HiREPS: REPS with an entropy bound κ on the option responsibilities (sharpened posteriors)",
-        hireps::HiReps::build,
+        HiReps::boxed,
     )?;
     Ok(())
 }
 
 /// An invalid setting of weighter `kind` at `place`.
-pub(crate) fn invalid_params(place: &str, kind: &str, message: String) -> Error {
+pub(crate) fn invalid_params(place: &str, kind: &str, message: String) -> SpecError {
     SpecError::InvalidParams {
         place: place.to_string(),
         kind: kind.to_string(),
         message,
     }
-    .into()
 }
 
 /// n of a `Discrete(n)` space, or an error saying the weighter needs one.

@@ -23,12 +23,14 @@ use std::collections::BTreeMap;
 
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::data::Dataset;
-use optinf_framework::error::{Error, Result};
+use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::settings::{KindSettings, family};
 use optinf_framework::space::Space;
 use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -41,8 +43,11 @@ use crate::q_learning::{default_eta, default_gamma};
 use crate::transitions::Transitions;
 use crate::{check_batch_spaces, discrete_size, invalid_params};
 
+/// The registered kind.
+const KIND: &str = "lspi";
+
 /// Which solver LSTDQ uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LstdqSolver {
     /// The structured exact solver for tabular features, the dense LU for feature nodes.
@@ -52,32 +57,46 @@ pub enum LstdqSolver {
     Dense,
 }
 
-/// The settings of `lspi`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of an `lspi` weighter: `{"type": "lspi", ...}`, every field optional; its
+/// `check` refuses values out of range with what to write instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LspiSettings {
-    /// Discount γ ∈ [0, 1).
+    /// The discount γ of LSTDQ: in [0, 1) (γ = 1 leaves A singular on episodic data). Default
+    /// 0.99.
     #[serde(default = "default_gamma")]
+    #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1.0))]
     pub gamma: f64,
-    /// Ridge δ > 0 of (A + δI) w = b.
+    /// The ridge δ of (A + δI) w = b, in the units of A: a finite number > 0. Default 1e-6.
     #[serde(default = "default_delta")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub delta: f64,
-    /// Stop when ‖w' − w‖₂ < epsilon.
+    /// LSPI stops when ‖w' − w‖₂ < `epsilon` (or the greedy policy no longer changes): a finite
+    /// number ≥ 0. Default 1e-5.
     #[serde(default = "default_epsilon")]
+    #[schemars(range(min = 0.0))]
     pub epsilon: f64,
-    /// At most this many LSTDQ solves (≥ 1).
+    /// The most LSTDQ solves (policy evaluations) per call: an integer ≥ 1. Default 20.
     #[serde(default = "default_max_iterations")]
+    #[schemars(range(min = 1))]
     pub max_iterations: usize,
-    /// The feature node ψ of φ(s,a) = e_a ⊗ ψ(s); absent: tabular one-hot (s,a) features.
+    /// The feature node ψ of the model's feature graph, for φ(s, a) = e_a ⊗ ψ(s). Optional:
+    /// absent, tabular one-hot (s, a) features over a `Discrete` observation space.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(length(min = 1))]
     pub features: Option<String>,
-    /// Which LSTDQ solver.
+    /// Which LSTDQ solver: `auto` (the structured solver for tabular features, the dense LU for
+    /// a feature node) or `dense` (always the dense LU). Default `auto`.
     #[serde(default)]
     pub solver: LstdqSolver,
-    /// Temperature η > 0 of the weights (the paper: 1).
+    /// The temperature η of the weights w = exp((Q − V)/η), in reward units: a finite number
+    /// > 0. Default 1 (the paper's).
     #[serde(default = "default_eta")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub eta: f64,
-    /// The baseline V(s).
+    /// The baseline V(s) subtracted from Q(s, a): `max` (every weight ≤ 1), `soft` or `mean`
+    /// (both from the batch's action frequencies in s, so they need a `Discrete` observation
+    /// space). Default `max`.
     #[serde(default)]
     pub v: ValueBaseline,
 }
@@ -108,9 +127,19 @@ impl Default for LspiSettings {
 }
 
 impl LspiSettings {
-    /// Checks every setting; the message says what to change.
+    /// Checks every setting ([`KindSettings::check`]); the message says what to change.
     pub fn validate(&self, place: &str) -> Result<()> {
-        let bad = |m: String| Err(invalid_params(place, "lspi", m));
+        Ok(self.check(place)?)
+    }
+}
+
+impl KindSettings for LspiSettings {
+    type Family = family::Weighter;
+    const KIND: &'static str = KIND;
+
+    /// γ ∈ [0, 1), δ > 0, ε ≥ 0, `max_iterations` ≥ 1, η > 0, and a non-empty node name.
+    fn check(&self, place: &str) -> Result<(), SpecError> {
+        let bad = |m: String| Err(invalid_params(place, KIND, m));
         if !(0.0..1.0).contains(&self.gamma) {
             return bad(format!(
                 "gamma = {} must be in [0, 1) (default 0.99)",
@@ -334,10 +363,10 @@ impl Lspi {
     ) -> Result<Self> {
         settings.validate(place)?;
         if settings.features.is_none() {
-            discrete_size(&observation_space, place, "lspi", "observation").map_err(|_| {
+            discrete_size(&observation_space, place, KIND, "observation").map_err(|_| {
                 invalid_params(
                     place,
-                    "lspi",
+                    KIND,
                     format!(
                         "tabular features need a Discrete observation space, the environment's is {}; name a feature node with \"features\": \"node\"",
                         observation_space.describe()
@@ -348,13 +377,14 @@ impl Lspi {
         if settings.v.needs_action_frequencies() && !observation_space.is_discrete() {
             return Err(invalid_params(
                 place,
-                "lspi",
+                KIND,
                 format!(
                     "v = \"{}\" estimates π_k(a|s) from the batch's action counts per state and needs a Discrete observation space (found {}); use v = \"max\"",
                     settings.v.name(),
                     observation_space.describe()
                 ),
-            ));
+            )
+            .into());
         }
         Ok(Lspi {
             settings,
@@ -364,16 +394,26 @@ impl Lspi {
         })
     }
 
-    /// The registry factory.
+    /// The weighter that `settings` describe in the context `ctx`: a `Discrete` action space,
+    /// then the settings' own checks ([`LspiSettings`]) and those against the observation
+    /// space ([`Lspi::new`]); spec errors name the place and the field.
+    pub fn from_settings(settings: LspiSettings, ctx: &WeighterContext) -> Result<Self> {
+        let actions = discrete_size(&ctx.action_space, &ctx.place, KIND, "action")?;
+        Lspi::new(settings, ctx.observation_space.clone(), actions, &ctx.place)
+    }
+
+    /// The untyped registry factory: the spec object's fields parsed as [`LspiSettings`], then
+    /// [`Lspi::from_settings`].
     pub fn build(params: &Params<'_>, ctx: &WeighterContext) -> Result<Box<dyn Weighter>> {
-        let settings: LspiSettings = params.parse()?;
-        let actions = discrete_size(&ctx.action_space, &ctx.place, "lspi", "action")?;
-        Ok(Box::new(Lspi::new(
-            settings,
-            ctx.observation_space.clone(),
-            actions,
-            &ctx.place,
-        )?))
+        Ok(Box::new(Lspi::from_settings(params.parse()?, ctx)?))
+    }
+
+    /// The typed registry factory: [`Lspi::from_settings`], boxed.
+    pub(crate) fn boxed(
+        settings: LspiSettings,
+        ctx: &WeighterContext,
+    ) -> Result<Box<dyn Weighter>> {
+        Ok(Box::new(Lspi::from_settings(settings, ctx)?))
     }
 
     /// The settings.
@@ -425,7 +465,7 @@ impl Lspi {
 
 impl Weighter for Lspi {
     fn kind(&self) -> &str {
-        "lspi"
+        KIND
     }
 
     fn weights(

@@ -19,11 +19,13 @@ use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
-use optinf_framework::error::{Error, Result};
+use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::settings::{KindSettings, family};
 use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -32,26 +34,37 @@ use crate::transitions::Transitions;
 use crate::{check_batch_spaces, discrete_size, invalid_params};
 use optinf_framework::space::Space;
 
-/// The settings of `q_learning` (validated by [`QLearningSettings::validate`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The registered kind.
+const KIND: &str = "q_learning";
+
+/// The settings of a `q_learning` weighter: `{"type": "q_learning", ...}`, every field
+/// optional; its `check` refuses values out of range with what to write instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct QLearningSettings {
-    /// Step size α ∈ (0, 1].
+    /// The step size α of the Q-learning rule: in (0, 1]. Default 0.1 (the paper's discrete
+    /// experiments).
     #[serde(default = "default_alpha")]
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub alpha: f64,
-    /// Discount γ ∈ [0, 1].
+    /// The discount γ of the target r + γ max_a' Q(s', a'): in [0, 1]. Default 0.99.
     #[serde(default = "default_gamma")]
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub gamma: f64,
-    /// Initial Q-value Q₀.
+    /// The initial value Q₀ of every Q(s, a), in reward units: a finite number. Default 0.
     #[serde(default)]
     pub q0: f64,
-    /// Passes over each batch per call (≥ 1).
+    /// The passes of the Q-learning rule over each batch per call: an integer ≥ 1. Default 1.
     #[serde(default = "default_sweeps")]
+    #[schemars(range(min = 1))]
     pub sweeps: usize,
-    /// Temperature η > 0 of the weights (the paper: 1).
+    /// The temperature η of the weights w = exp((Q − V)/η), in reward units: a finite number
+    /// > 0. Default 1 (the paper's).
     #[serde(default = "default_eta")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub eta: f64,
-    /// The baseline V(s).
+    /// The baseline V(s) subtracted from Q(s, a): `max` (every weight ≤ 1), `soft` or `mean`
+    /// (both from the batch's action frequencies in s). Default `max`.
     #[serde(default)]
     pub v: ValueBaseline,
 }
@@ -83,9 +96,20 @@ impl Default for QLearningSettings {
 }
 
 impl QLearningSettings {
-    /// Checks every setting; the message says what to change. `place` is the spec place.
+    /// Checks every setting ([`KindSettings::check`]); the message says what to change.
+    /// `place` is the spec place.
     pub fn validate(&self, place: &str) -> Result<()> {
-        let bad = |m: String| Err(invalid_params(place, "q_learning", m));
+        Ok(self.check(place)?)
+    }
+}
+
+impl KindSettings for QLearningSettings {
+    type Family = family::Weighter;
+    const KIND: &'static str = KIND;
+
+    /// α ∈ (0, 1], γ ∈ [0, 1], Q₀ finite, `sweeps` ≥ 1, η > 0 finite.
+    fn check(&self, place: &str) -> Result<(), SpecError> {
+        let bad = |m: String| Err(invalid_params(place, KIND, m));
         if !(self.alpha > 0.0 && self.alpha <= 1.0) {
             return bad(format!(
                 "alpha = {} must be in (0, 1]; the paper's discrete experiments use 0.1",
@@ -137,23 +161,30 @@ impl QLearning {
         })
     }
 
-    /// The registry factory.
-    pub fn build(
-        params: &Params<'_>,
-        ctx: &WeighterContext,
-    ) -> Result<Box<dyn optinf_framework::Weighter>> {
-        let settings: QLearningSettings = params.parse()?;
+    /// The weighter that `settings` describe in the context `ctx`: the settings' own checks
+    /// ([`QLearningSettings`]), then `Discrete` observation and action spaces; spec errors
+    /// name the place and the field.
+    pub fn from_settings(settings: QLearningSettings, ctx: &WeighterContext) -> Result<Self> {
         settings.validate(&ctx.place)?;
-        let states = discrete_size(
-            &ctx.observation_space,
-            &ctx.place,
-            "q_learning",
-            "observation",
-        )?;
-        let actions = discrete_size(&ctx.action_space, &ctx.place, "q_learning", "action")?;
+        let states = discrete_size(&ctx.observation_space, &ctx.place, KIND, "observation")?;
+        let actions = discrete_size(&ctx.action_space, &ctx.place, KIND, "action")?;
         let mut w = QLearning::new(settings, states, actions)?;
-        w.place = format!("{} (q_learning)", ctx.place);
-        Ok(Box::new(w))
+        w.place = format!("{} ({KIND})", ctx.place);
+        Ok(w)
+    }
+
+    /// The untyped registry factory: the spec object's fields parsed as
+    /// [`QLearningSettings`], then [`QLearning::from_settings`].
+    pub fn build(params: &Params<'_>, ctx: &WeighterContext) -> Result<Box<dyn Weighter>> {
+        Ok(Box::new(QLearning::from_settings(params.parse()?, ctx)?))
+    }
+
+    /// The typed registry factory: [`QLearning::from_settings`], boxed.
+    pub(crate) fn boxed(
+        settings: QLearningSettings,
+        ctx: &WeighterContext,
+    ) -> Result<Box<dyn Weighter>> {
+        Ok(Box::new(QLearning::from_settings(settings, ctx)?))
     }
 
     /// The current Q-table (`states × actions`).
@@ -198,7 +229,7 @@ impl QLearning {
 
 impl Weighter for QLearning {
     fn kind(&self) -> &str {
-        "q_learning"
+        KIND
     }
 
     fn weights(

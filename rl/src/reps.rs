@@ -16,11 +16,13 @@ use std::collections::BTreeMap;
 
 use nalgebra::DMatrix;
 use optinf_framework::data::Dataset;
-use optinf_framework::error::{DataError, Error, Result};
+use optinf_framework::error::{DataError, Error, Result, SpecError};
 use optinf_framework::registry::{Params, WeighterContext};
+use optinf_framework::settings::{KindSettings, family};
 use optinf_framework::weighter::ModelView;
 use optinf_framework::weighter::{RlWeights, Weighter};
 use rand::Rng;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -28,32 +30,48 @@ use crate::dual::{DualOptions, DualSolver, RepsProblem, normalized_feature_diffe
 use crate::invalid_params;
 use crate::transitions::Transitions;
 
-/// The settings of `reps`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The registered kind.
+const KIND: &str = "reps";
+
+/// The settings of a `reps` weighter: `{"type": "reps", "value_features": node, ...}`; its
+/// `check` refuses values out of range with what to write instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RepsSettings {
-    /// The feature node of the value function V(s) = vᵀφ(s).
+    /// The feature node φ of the model's feature graph for the value function V(s) = vᵀφ(s)
+    /// (the paper: a Fourier basis). Required.
+    #[schemars(length(min = 1))]
     pub value_features: String,
-    /// KL bound ε > 0.
+    /// The KL bound ε between the new and the old state–action distribution, in nats: a
+    /// finite number > 0. Default 0.5 (try 0.1–1.0).
     #[serde(default = "default_epsilon")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub epsilon: f64,
-    /// Ridge λ_v ≥ 0 on v.
+    /// The ridge λ_v on v, in the units of the features scaled to unit variance: a finite
+    /// number ≥ 0. Default 1e-6.
     #[serde(default = "default_lambda_v")]
+    #[schemars(range(min = 0.0))]
     pub lambda_v: f64,
-    /// Stop when the dual's gradient is below this (∞-norm).
+    /// The dual's solver stops when its gradient is below this (∞-norm): a finite number > 0.
+    /// Default 1e-6.
     #[serde(default = "default_tolerance")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub tolerance: f64,
-    /// Iteration cap of the dual's solver.
+    /// The most iterations of the dual's solver: an integer ≥ 1. Default 1000.
     #[serde(default = "default_max_iterations")]
+    #[schemars(range(min = 1))]
     pub max_iterations: usize,
-    /// The dual's solver: `"newton"` (default) or `"lbfgs"`.
+    /// The dual's solver: `newton` (damped Newton with the exact Hessian) or `lbfgs`. Default
+    /// `newton`.
     #[serde(default)]
     pub solver: DualSolver,
-    /// γ of the discounted-with-resets variant (van Hoof et al. 2017; ALGORITHMS §4.1):
-    /// Δφ_i = γ φ(s'_i) − φ(s_i) + (1 − γ) φ̄_0, φ̄_0 the mean features of the batch's initial
-    /// states. It makes episodic data a stationary chain (a reset with probability 1 − γ per
-    /// step). Absent: the average-reward form Δφ_i = φ(s'_i) − φ(s_i).
+    /// γ of the discounted-with-resets variant (van Hoof et al. 2017; `docs/algorithms.md`
+    /// §24): Δφ_i = γ φ(s'_i) − φ(s_i) + (1 − γ) φ̄_0, φ̄_0 the mean features of the batch's
+    /// initial states. It makes episodic data a stationary chain (a reset with probability
+    /// 1 − γ per step): in (0, 1]. Optional: absent, the average-reward form
+    /// Δφ_i = φ(s'_i) − φ(s_i).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub discount: Option<f64>,
 }
 
@@ -71,7 +89,7 @@ pub(crate) fn default_max_iterations() -> usize {
 }
 
 /// Checks the settings shared by REPS and HiREPS.
-pub(crate) fn validate_common(
+pub(crate) fn check_common(
     place: &str,
     kind: &str,
     value_features: &str,
@@ -79,7 +97,7 @@ pub(crate) fn validate_common(
     lambda_v: f64,
     tolerance: f64,
     max_iterations: usize,
-) -> Result<()> {
+) -> Result<(), SpecError> {
     let bad = |m: String| Err(invalid_params(place, kind, m));
     if value_features.is_empty() {
         return bad("value_features = \"\" names no node; name a feature node of the model (e.g. a Fourier basis)".into());
@@ -119,23 +137,38 @@ impl RepsSettings {
         }
     }
 
-    /// Checks every setting; the message says what to change.
+    /// Checks every setting ([`KindSettings::check`]); the message says what to change.
     pub fn validate(&self, place: &str) -> Result<()> {
-        validate_common(
+        Ok(self.check(place)?)
+    }
+}
+
+impl KindSettings for RepsSettings {
+    type Family = family::Weighter;
+    const KIND: &'static str = KIND;
+
+    /// A node name, ε > 0, λ_v ≥ 0, `tolerance` > 0, `max_iterations` ≥ 1, `discount` in
+    /// (0, 1].
+    fn check(&self, place: &str) -> Result<(), SpecError> {
+        check_common(
             place,
-            "reps",
+            KIND,
             &self.value_features,
             self.epsilon,
             self.lambda_v,
             self.tolerance,
             self.max_iterations,
         )?;
-        validate_discount(place, "reps", self.discount)
+        check_discount(place, KIND, self.discount)
     }
 }
 
 /// Checks a `discount` setting.
-pub(crate) fn validate_discount(place: &str, kind: &str, discount: Option<f64>) -> Result<()> {
+pub(crate) fn check_discount(
+    place: &str,
+    kind: &str,
+    discount: Option<f64>,
+) -> Result<(), SpecError> {
     match discount {
         Some(g) if !(g > 0.0 && g <= 1.0) => Err(invalid_params(
             place,
@@ -205,14 +238,28 @@ impl Reps {
         settings.validate(place)?;
         Ok(Reps {
             settings,
-            place: format!("{place} (reps)"),
+            place: format!("{place} ({KIND})"),
         })
     }
 
-    /// The registry factory.
+    /// The weighter that `settings` describe in the context `ctx` (the settings' own checks,
+    /// [`RepsSettings`]; REPS reads any spaces); spec errors name the place and the field.
+    pub fn from_settings(settings: RepsSettings, ctx: &WeighterContext) -> Result<Self> {
+        Reps::new(settings, &ctx.place)
+    }
+
+    /// The untyped registry factory: the spec object's fields parsed as [`RepsSettings`], then
+    /// [`Reps::from_settings`].
     pub fn build(params: &Params<'_>, ctx: &WeighterContext) -> Result<Box<dyn Weighter>> {
-        let settings: RepsSettings = params.parse()?;
-        Ok(Box::new(Reps::new(settings, &ctx.place)?))
+        Ok(Box::new(Reps::from_settings(params.parse()?, ctx)?))
+    }
+
+    /// The typed registry factory: [`Reps::from_settings`], boxed.
+    pub(crate) fn boxed(
+        settings: RepsSettings,
+        ctx: &WeighterContext,
+    ) -> Result<Box<dyn Weighter>> {
+        Ok(Box::new(Reps::from_settings(settings, ctx)?))
     }
 
     /// The settings.
@@ -223,7 +270,7 @@ impl Reps {
 
 impl Weighter for Reps {
     fn kind(&self) -> &str {
-        "reps"
+        KIND
     }
 
     fn weights(

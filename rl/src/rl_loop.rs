@@ -21,39 +21,49 @@ use optinf_framework::rng::{seeded, streams};
 use optinf_framework::spec::EmSpec;
 use optinf_framework::{OptionModel, Weighter};
 use rayon::prelude::*;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Builds a fresh environment (one per episode, so that episodes can run in parallel).
 pub type EnvFactory<'a> = dyn Fn() -> Result<Box<dyn Environment>> + Sync + 'a;
 
-/// Settings of the RL loop.
-#[derive(
-    Debug, Clone, PartialEq, Serialize, Deserialize, optinf_framework::schemars::JsonSchema,
-)]
-#[schemars(crate = "optinf_framework::schemars")]
+/// Settings of the RL loop (`"rl"` of a reinforcement experiment, `docs/algorithms.md` §19);
+/// [`RlSettings::validate`] refuses values out of range with what to write instead.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RlSettings {
-    /// L: policy updates.
+    /// L: the policy updates (iterations of the loop), an integer ≥ 1. Required.
+    #[schemars(range(min = 1))]
     pub iterations: usize,
-    /// M: episodes sampled per iteration.
+    /// M: the episodes sampled from the current policy per iteration, an integer ≥ 1.
+    /// Required.
+    #[schemars(range(min = 1))]
     pub episodes: usize,
-    /// EM iterations (M-steps) per update (Fig. 6b).
+    /// The EM iterations (M-steps) per update (Fig. 6b), an integer ≥ 1. Default 1.
     #[serde(default = "one")]
+    #[schemars(range(min = 1))]
     pub em_iterations: usize,
-    /// Damping α of each update (0.1 in the paper's discrete experiments; 1 = none).
+    /// The damping α of each update, π̃ = α π_EM + (1 − α) π_old: in (0, 1], 1 = none.
+    /// Default 0.1 (the paper's discrete experiments).
     #[serde(default = "default_damping")]
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub damping: f64,
-    /// The batch holds the samples of the last `reuse` iterations (1: only the newest).
+    /// The batch holds the samples of the last `reuse` iterations, an integer ≥ 1 (1: only the
+    /// newest). Default 1.
     #[serde(default = "one")]
+    #[schemars(range(min = 1))]
     pub reuse: usize,
-    /// An option with less unweighted posterior mass keeps its parameters.
+    /// An option with less unweighted posterior mass than this (in samples) keeps its
+    /// parameters: a finite number ≥ 0. Default 1e-3.
     #[serde(default = "default_min_mass")]
+    #[schemars(range(min = 0.0))]
     pub min_option_mass: f64,
-    /// Evaluate the policy every this many iterations (0: never; the last iteration is always
-    /// evaluated when `evaluation_episodes` > 0).
+    /// Evaluate the policy every this many iterations, an integer ≥ 0 (0: never; the last
+    /// iteration is always evaluated when `evaluation_episodes` > 0). Default 0.
     #[serde(default)]
     pub evaluation_every: usize,
-    /// Episodes per evaluation (actions sampled; no learning).
+    /// The episodes per evaluation (actions sampled; no learning), an integer ≥ 0. Default 0
+    /// (no evaluation).
     #[serde(default)]
     pub evaluation_episodes: usize,
 }

@@ -59,14 +59,16 @@ pub struct DualValue {
 }
 
 /// The minimiser of a dual.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum DualSolver {
-    /// Damped Newton over (η, \[ξ,\] v) with the exact Hessian ([`crate::optim::newton`]); the
-    /// default: it converges in a few dozen steps where L-BFGS stalls on ill-conditioned features.
+    /// Damped Newton over (η, \[ξ,\] v) with the exact Hessian (`optim::newton`); the default:
+    /// it converges in a few dozen steps where L-BFGS stalls on ill-conditioned features.
     #[default]
     Newton,
-    /// L-BFGS over (log η, [log ξ,] v) ([`crate::optim::minimize`]).
+    /// L-BFGS over (log η, \[log ξ,\] v) (`optim::minimize`).
     Lbfgs,
 }
 
