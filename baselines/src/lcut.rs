@@ -22,6 +22,7 @@ use std::collections::{BTreeSet, VecDeque};
 
 use optinf_framework::error::{Result, SpecError};
 use rand::Rng;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -33,28 +34,41 @@ use crate::options::GridOption;
 use crate::qcut::NewOption;
 use crate::replay::{ReplaySettings, SubTask, learn_option_policy};
 
-/// L-Cut's settings (ALGORITHMS §3; defaults §8).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// L-Cut's settings (`docs/algorithms.md` §27.5): `"cut": {...}` of an `l_cut` baseline, every
+/// field optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct LCutSettings {
-    /// At most this many (the last) transitions of an episode form the local graph (1000).
+    /// At most this many (the last) transitions of an episode form the local graph, an integer
+    /// ≥ 2. Default 1000.
+    #[schemars(range(min = 2))]
     pub h_max: usize,
-    /// Accept a split iff its NCut is at most `t_c` (0.1; ≥ 2 accepts every split).
+    /// Accept a split iff its NCut (in [0, 2]) is at most `t_c`: a finite number ≥ 0 (≥ 2
+    /// accepts every split). Default 0.1.
+    #[schemars(range(min = 0.0))]
     pub t_c: f64,
-    /// A state needs at least `t_o` local graphs before it can pass (10).
+    /// A state needs at least `t_o` local graphs before it can pass, an integer ≥ 1. Default
+    /// 10.
+    #[schemars(range(min = 1))]
     pub t_o: usize,
-    /// ... and a hit ratio `n_h/n_v ≥ t_p` (0.25).
+    /// ... and a hit ratio `n_h/n_v ≥ t_p`, in (0, 1]. Default 0.25.
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub t_p: f64,
-    /// `M_I`: the initiation set joins the vertex sets of this many recent hit graphs (10).
+    /// `M_I`: the initiation set joins the vertex sets of this many recent hit graphs, an
+    /// integer ≥ 1. Default 10.
+    #[schemars(range(min = 1))]
     pub m_i: usize,
-    /// Replay memory: the last this many episodes (50).
+    /// The replay memory of the option policies: the last this many episodes, an integer ≥ 1.
+    /// Default 50.
+    #[schemars(range(min = 1))]
     pub replay_episodes: usize,
-    /// Neighbour suppression on or off (on).
+    /// Neighbour suppression (of passing states next to a better one or to a subgoal) on or
+    /// off. Default true.
     pub neighbour_suppression: bool,
-    /// Not in ALGORITHMS (opt-in, default 0 = its rule: only the goal itself is excluded):
-    /// states within this many hops of the goal in the observed graph are never subgoals. With
-    /// the defaults L-Cut puts a subgoal 1–2 cells from the goal in every run on the three maps
-    /// (see the crate README); this switch lets that effect be measured.
+    /// Our extension (opt-in): states within this many hops of the goal in the observed graph
+    /// are never subgoals, an integer ≥ 0. Default 0 (only the goal itself is excluded). With
+    /// the defaults L-Cut puts a subgoal 1–2 cells from the goal in every run on the three
+    /// maps (see the crate README); this switch lets that effect be measured.
     pub goal_exclusion_hops: usize,
 }
 

@@ -1,41 +1,48 @@
 //! # optinf-baselines
 //!
 //! The baselines of the paper's Fig. 5 comparison (Sect. 5.2.1): flat ε-greedy Q-learning,
-//! Q-Cut (Menache et al. 2002) and L-Cut (Şimşek et al. 2005) on the grid worlds, as specified in
-//! ALGORITHMS §1–3. [`run_baseline`] runs one of them for a number of episodes and reports the
-//! steps to goal per episode (§1.6), the returns and the options it discovered.
+//! Q-Cut (Menache et al. 2002) and L-Cut (Şimşek et al. 2005) on the grid worlds, as described
+//! in `docs/algorithms.md` §27. [`run_baseline`] runs one of them for a number of episodes and
+//! reports the steps to goal per episode, the returns and the options it discovered.
 //!
-//! | module | what | ALGORITHMS |
+//! | module | what | `docs/algorithms.md` |
 //! |---|---|---|
-//! | [`experience`] | transitions, the grid dynamics without the 500-step limit, random walks | §1.6, §7.2, §10.2–10.3 |
-//! | [`options`] | deterministic options with initiation and target sets | §1.1 |
-//! | [`q_learning`] | the Q-table, ε-greedy with random ties, the learner's settings | §1.2 |
-//! | [`smdp`] | SMDP Q-learning over primitives and options, Macro-Q and intra-option updates | §1.3–1.4 |
-//! | [`replay`] | option policies by experience replay (empirical-model VI or reverse sweeps) | §1.5 |
-//! | [`graph`] | the global transition counts `n(i, j)` | §2.2 |
-//! | [`maxflow`] | exact s–t max-flow / min-cut on `f64` capacities (Dinic) | §2.3 |
-//! | [`qcut`] | Q-Cut: cut procedure, ratio test, options, schedule, segmented Q-Cut | §2 |
-//! | [`ncut`] | local graphs and the spectral directed normalized cut | §3.1–3.3 |
-//! | [`lcut`] | L-Cut: hits, the `t_o`/`t_p` test, neighbour suppression, options | §3.4–3.5 |
+//! | [`experience`] | transitions, the grid dynamics without the 500-step limit, random walks | §27 |
+//! | [`options`] | deterministic options with initiation and target sets | §27 |
+//! | [`q_learning`] | the Q-table, ε-greedy with random ties, the learner's settings | §27.1 |
+//! | [`smdp`] | SMDP Q-learning over primitives and options, Macro-Q and intra-option updates | §27.1 |
+//! | [`replay`] | option policies by experience replay (empirical-model VI or reverse sweeps) | §27.2 |
+//! | [`graph`] | the global transition counts `n(i, j)` | §27.3 |
+//! | [`maxflow`] | exact s–t max-flow / min-cut on `f64` capacities (Dinic) | §27.4 |
+//! | [`qcut`] | Q-Cut: cut procedure, ratio test, options, schedule, segmented Q-Cut | §27.3 |
+//! | [`ncut`] | local graphs and the spectral directed normalized cut | §27.5 |
+//! | [`lcut`] | L-Cut: hits, the `t_o`/`t_p` test, neighbour suppression, options | §27.5 |
 //!
-//! A spec is JSON with a `"type"` and optional groups of settings (every field has the default of
-//! ALGORITHMS §8; unknown fields are refused):
+//! A [`BaselineSpec`] names the baseline and holds its groups of settings
+//! ([`LearnerSettings`], [`ReplaySettings`], [`QCutSettings`], [`LCutSettings`]; every field
+//! has a default, unknown fields are refused). It reads and writes the JSON of a comparison's
+//! `"baseline"` object, `{"type": "q_cut", "learner": {...}, "cut": {...}}`
+//! ([`BaselineSpec::from_json`]), and [`BaselineSpec::schema`] is its JSON Schema:
 //!
 //! ```
-//! use optinf_baselines::{BaselineSpec, run_baseline};
-//! let spec = BaselineSpec::from_json(&serde_json::json!({
-//!     "type": "q_cut",
-//!     "learner": {"epsilon": 0.1},
-//!     "cut": {"q_min": 10, "segmented": true}
-//! }))
-//! .unwrap();
+//! use optinf_baselines::{BaselineSpec, LearnerSettings, QCutSettings, run_baseline};
+//!
+//! let spec = BaselineSpec::QCut {
+//!     learner: LearnerSettings { epsilon: 0.2, ..Default::default() },
+//!     replay: Default::default(),
+//!     cut: QCutSettings { k_cut: 1, segmented: false, ..Default::default() },
+//! };
+//! let json = serde_json::to_value(&spec).unwrap();
+//! assert_eq!(json["type"], "q_cut");
+//! assert_eq!(BaselineSpec::from_json(&json).unwrap(), spec);
+//!
 //! let world = optinf_envs::GridWorld::named("two_rooms").unwrap();
 //! let run = run_baseline(&spec, &world, 3, 7).unwrap();
 //! assert_eq!(run.steps_to_goal.len(), 3);
 //! ```
 //!
 //! Episodes start in the map's start cell and run until the goal or `learner.t_max` primitive
-//! steps (10 000, §1.6); the world's reward function is used as it is (see [`experience`]).
+//! steps (10 000); the world's reward function is used as it is (see [`experience`]).
 //! Random streams (all from the run's seed, [`optinf_framework::rng::seeded`]): the ε-greedy
 //! choices, the moves, and the tie-breaks of the option policies each have their own, so the
 //! same seed gives the same [`BaselineRun`].
@@ -56,47 +63,51 @@ use std::collections::BTreeMap;
 use optinf_envs::GridWorld;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::rng::seeded;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use experience::GridDynamics;
-use lcut::{LCutDiscovery, LCutSettings};
-use q_learning::LearnerSettings;
-use qcut::{NewOption, QCutDiscovery, QCutSettings};
-use replay::ReplaySettings;
+use lcut::LCutDiscovery;
+use qcut::{NewOption, QCutDiscovery};
 use smdp::Agent;
+
+pub use lcut::LCutSettings;
+pub use q_learning::{LearnerSettings, OptionQInit};
+pub use qcut::QCutSettings;
+pub use replay::{ReplayMethod, ReplaySettings};
 
 /// Which baseline to run, with its settings (module docs). JSON: `{"type": "q_learning" |
 /// "q_cut" | "l_cut", "learner": {..}, "replay": {..}, "cut": {..}}`, every group optional.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum BaselineSpec {
     /// Flat ε-greedy Q-learning over the primitives (the same learner with no options).
     QLearning {
-        /// The learner (§1.2; the option fields are not used).
+        /// The learner (its option fields are not used). Optional: every field has a default.
         #[serde(default)]
         learner: LearnerSettings,
     },
-    /// Q-Cut (§2).
+    /// Q-Cut: options from s–t minimum cuts of the global transition graph.
     QCut {
-        /// The learner (§1.2–1.4, §2.8).
+        /// The learner over primitives and options. Optional: every field has a default.
         #[serde(default)]
         learner: LearnerSettings,
-        /// Option policies by replay (§1.5).
+        /// The option policies' experience replay. Optional: every field has a default.
         #[serde(default)]
         replay: ReplaySettings,
-        /// The cut (§2.2–2.7).
+        /// The cuts, their acceptance and their schedule. Optional: every field has a default.
         #[serde(default)]
         cut: QCutSettings,
     },
-    /// L-Cut (§3).
+    /// L-Cut: subgoals from normalized cuts of each episode's local graph.
     LCut {
-        /// The learner (§1.2–1.4, §3.6).
+        /// The learner over primitives and options. Optional: every field has a default.
         #[serde(default)]
         learner: LearnerSettings,
-        /// Option policies by replay (§1.5).
+        /// The option policies' experience replay. Optional: every field has a default.
         #[serde(default)]
         replay: ReplaySettings,
-        /// The local cuts and the subgoal test (§3.1–3.5).
+        /// The local cuts and the subgoal test. Optional: every field has a default.
         #[serde(default)]
         cut: LCutSettings,
     },
@@ -160,6 +171,21 @@ impl BaselineSpec {
             })?;
         spec.validate()?;
         Ok(spec)
+    }
+
+    /// The JSON Schema of a baseline spec (a comparison's `"baseline"` object): one of the
+    /// three kinds, each with its groups of settings, every field described; unknown fields
+    /// are refused. Made with the project's generator
+    /// ([`optinf_framework::settings::schema_generator`]), so it can be embedded in a larger
+    /// document.
+    pub fn schema() -> serde_json::Value {
+        let mut schema = optinf_framework::settings::schema_generator()
+            .into_root_schema_for::<BaselineSpec>()
+            .to_value();
+        if let Some(object) = schema.as_object_mut() {
+            object.remove("$schema");
+        }
+        schema
     }
 
     /// Checks every setting before any work starts.

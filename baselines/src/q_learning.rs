@@ -10,12 +10,13 @@
 
 use optinf_framework::error::SpecError;
 use rand::{Rng, RngExt};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::experience::N_ACTIONS;
 
-/// How `Q(s, o)` of a new option starts in `s ∈ I_o` (ALGORITHMS §2.5 **\[OURS\]**).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+/// How `Q(s, o)` of a new option starts in `s ∈ I_o` (`docs/algorithms.md` §27.1, our choice).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum OptionQInit {
     /// `max_a Q(s, a)` over the primitives (default).
@@ -25,29 +26,37 @@ pub enum OptionQInit {
     Q0,
 }
 
-/// The settings of the tabular learner (ALGORITHMS §1.2–1.4, §1.6, §2.8, §3.6; defaults §8).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of the tabular learner every baseline shares (`docs/algorithms.md` §27.1):
+/// `"learner": {...}`, every field optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct LearnerSettings {
-    /// Step size α ∈ (0, 1] (**\[OURS\]** 0.1).
+    /// The step size α of the SMDP Q-learning rule: in (0, 1]. Default 0.1.
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub alpha: f64,
-    /// Discount γ ∈ [0, 1] (**\[OURS\]** 0.99, the proposed method's).
+    /// The discount γ per primitive step: in [0, 1]. Default 0.99 (the proposed method's).
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub gamma: f64,
-    /// Exploration ε ∈ [0, 1] (**\[OURS\]** 0.1).
+    /// The exploration probability ε of the ε-greedy choice: in [0, 1]. Default 0.1.
+    #[schemars(range(min = 0.0, max = 1.0))]
     pub epsilon: f64,
-    /// Initial Q-value Q₀ (**\[OURS\]** 0).
+    /// The initial value Q₀ of every Q(s, ·), in reward units: a finite number. Default 0.
     pub q0: f64,
-    /// Safety cap k_max on the primitive steps of one option execution (§1.1 **\[OURS\]** 200).
+    /// The safety cap k_max on the primitive steps of one option execution, an integer ≥ 1.
+    /// Default 200.
+    #[schemars(range(min = 1))]
     pub k_max: usize,
-    /// Episode cap T_max in primitive steps; an episode that reaches it counts T_max steps to
-    /// goal (§1.6 **\[OURS\]** 10 000).
+    /// The episode cap T_max in primitive steps, an integer ≥ 1; an episode that reaches it
+    /// counts T_max steps to goal. Default 10000.
+    #[schemars(range(min = 1))]
     pub t_max: usize,
-    /// Also apply the one-step rule of §1.2 to every primitive executed inside an option
-    /// ("Macro-Q", §1.3 **\[OURS\]** true).
+    /// Also apply the one-step rule to every primitive executed inside an option ("Macro-Q").
+    /// Default true.
     pub update_primitives_inside_options: bool,
-    /// Intra-option Q-learning after every primitive transition (§1.4 **\[OURS\]** false).
+    /// Intra-option Q-learning after every primitive transition. Default false.
     pub intra_option: bool,
-    /// `Q(s, o)` of a new option (§2.5 **\[OURS\]** `max_primitive`).
+    /// How `Q(s, o)` of a new option starts: `max_primitive` (max_a Q(s, a) over the
+    /// primitives) or `q0`. Default `max_primitive`.
     pub option_q_init: OptionQInit,
 }
 

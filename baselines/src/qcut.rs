@@ -31,6 +31,7 @@ use std::collections::{BTreeSet, VecDeque};
 
 use optinf_framework::error::{Result, SpecError};
 use rand::Rng;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -41,32 +42,46 @@ use crate::maxflow::{DEFAULT_TOLERANCE, min_cut};
 use crate::options::GridOption;
 use crate::replay::{ReplaySettings, SubTask, learn_option_policy};
 
-/// Q-Cut's settings (ALGORITHMS §2.4–2.7; defaults §8, all **\[OURS\]**).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Q-Cut's settings (`docs/algorithms.md` §27.3, our thresholds): `"cut": {...}` of a `q_cut`
+/// baseline, every field optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct QCutSettings {
-    /// q_min of the ratio test `|N_s||N_t|/c ≥ q_min |V|` (10).
+    /// q_min of the ratio test `|N_s||N_t|/c ≥ q_min |V|`: a finite number > 0. Default 10.
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub q_min: f64,
-    /// The floor of `n_min = max(n_min_floor, ⌈n_min_fraction · |V|⌉)` (2).
+    /// The floor of `n_min = max(n_min_floor, ⌈n_min_fraction · |V|⌉)`, the fewest states on
+    /// either side of a cut: an integer ≥ 1. Default 2.
+    #[schemars(range(min = 1))]
     pub n_min_floor: usize,
-    /// The fraction of `n_min` (0.05).
+    /// The fraction of the vertices in `n_min`: in [0, 0.5]. Default 0.05.
+    #[schemars(range(min = 0.0, max = 0.5))]
     pub n_min_fraction: f64,
-    /// Try a cut after every `k_cut` episodes (5).
+    /// Try a cut after every `k_cut` episodes once the goal has been reached, an integer ≥ 1.
+    /// Default 5.
+    #[schemars(range(min = 1))]
     pub k_cut: usize,
-    /// Stop trying once this many options exist (4).
+    /// Stop trying once this many options exist, an integer ≥ 0. Default 4.
     pub n_opt_max: usize,
-    /// Stop trying after this many tries in a row created no option (5).
+    /// Stop trying after this many tries in a row created no option, an integer ≥ 1. Default 5.
+    #[schemars(range(min = 1))]
     pub max_failed_tries: usize,
-    /// Segmented Q-Cut (§2.7) on or off (on).
+    /// Segmented Q-Cut (cut the sides of an accepted cut again) on or off. Default true.
     pub segmented: bool,
-    /// Segmented Q-Cut: the deepest level of cuts, the whole graph being depth 1 (3).
+    /// Segmented Q-Cut: the deepest level of cuts, the whole graph being depth 1, an integer
+    /// ≥ 1. Default 3.
+    #[schemars(range(min = 1))]
     pub d_max: usize,
-    /// Further sinks to try, the farthest states from the source (0; §2.4 suggests 3).
+    /// Further sinks to try (the states farthest from the source), keeping the accepted cut of
+    /// smallest ratio, an integer ≥ 0. Default 0.
     pub extra_sinks: usize,
-    /// Residual capacities at or below this count as saturated (1e-12, §2.3).
+    /// Residual capacities at or below this count as saturated, in transition probabilities:
+    /// in [0, 1e-3). Default 1e-12.
+    #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1e-3))]
     pub tolerance: f64,
-    /// Replay memory for the option policies: the last this many episodes (`null`: the whole
-    /// history, default, §2.5).
+    /// The replay memory of the option policies: the last this many episodes, an integer ≥ 1.
+    /// Default `null`: the whole history.
+    #[schemars(range(min = 1))]
     pub replay_episodes: Option<usize>,
 }
 

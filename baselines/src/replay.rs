@@ -23,12 +23,13 @@ use std::collections::BTreeMap;
 
 use optinf_framework::error::SpecError;
 use rand::{Rng, RngExt};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::experience::{N_ACTIONS, Transition};
 
 /// How an option's `Q_o` is computed from the stored transitions (module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ReplayMethod {
     /// Value iteration on the empirical model (default).
@@ -38,23 +39,34 @@ pub enum ReplayMethod {
     ReverseSweeps,
 }
 
-/// The replay settings (ALGORITHMS §1.5; defaults §8, all **\[OURS\]**).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The settings of the option policies' experience replay (`docs/algorithms.md` §27.2, our
+/// choices): `"replay": {...}`, every field optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct ReplaySettings {
-    /// The method (default `empirical_model`).
+    /// The method: `empirical_model` (value iteration on the empirical model) or
+    /// `reverse_sweeps` (Q-learning over the transitions in reverse time order). Default
+    /// `empirical_model`.
     pub method: ReplayMethod,
-    /// Pseudo-reward R_sub for reaching a target (1).
+    /// The pseudo-reward R_sub for reaching a target: a finite number > 0. Default 1.
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub r_sub: f64,
-    /// Discount γ_o of the sub-task, in (0, 1) (0.9).
+    /// The discount γ_o of the sub-task: in (0, 1), so that shorter paths to the target win.
+    /// Default 0.9.
+    #[schemars(extend("exclusiveMinimum" = 0.0, "exclusiveMaximum" = 1.0))]
     pub gamma_o: f64,
-    /// `reverse_sweeps`: passes (20).
+    /// `reverse_sweeps`: the passes over the transitions, an integer ≥ 1. Default 20.
+    #[schemars(range(min = 1))]
     pub n_sweeps: usize,
-    /// `reverse_sweeps`: step size α_replay in (0, 1] (0.5).
+    /// `reverse_sweeps`: the step size α_replay, in (0, 1]. Default 0.5.
+    #[schemars(range(max = 1.0), extend("exclusiveMinimum" = 0.0))]
     pub alpha_replay: f64,
-    /// `empirical_model`: stop when `max |ΔQ|` falls below this (1e-8).
+    /// `empirical_model`: value iteration stops when `max |ΔQ|` falls below this: a finite
+    /// number > 0. Default 1e-8.
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub vi_tolerance: f64,
-    /// `empirical_model`: at most this many sweeps (10 000).
+    /// `empirical_model`: the most value-iteration sweeps, an integer ≥ 1. Default 10000.
+    #[schemars(range(min = 1))]
     pub vi_max_sweeps: usize,
 }
 
