@@ -24,17 +24,24 @@
 //! L-Cut paper's method as far as it is known to us, not checked against the full text of that
 //! paper; **\[OURS\]** our own choice where the sources say nothing (each one is a setting).
 //!
-//! A spec is JSON with a `"type"` and optional groups of settings (every field has a default, listed
-//! in `docs/algorithms.md#constants`; unknown fields are refused):
+//! A [`BaselineSpec`] names the baseline and holds its groups of settings
+//! ([`LearnerSettings`], [`ReplaySettings`], [`QCutSettings`], [`LCutSettings`]; every field
+//! has a default, unknown fields are refused). It reads and writes the JSON of a comparison's
+//! `"baseline"` object, `{"type": "q_cut", "learner": {...}, "cut": {...}}`
+//! ([`BaselineSpec::from_json`]), and [`BaselineSpec::schema`] is its JSON Schema:
 //!
 //! ```
-//! use optinf_baselines::{BaselineSpec, run_baseline};
-//! let spec = BaselineSpec::from_json(&serde_json::json!({
-//!     "type": "q_cut",
-//!     "learner": {"epsilon": 0.1},
-//!     "cut": {"q_min": 10, "segmented": true}
-//! }))
-//! .unwrap();
+//! use optinf_baselines::{BaselineSpec, LearnerSettings, QCutSettings, run_baseline};
+//!
+//! let spec = BaselineSpec::QCut {
+//!     learner: LearnerSettings { epsilon: 0.2, ..Default::default() },
+//!     replay: Default::default(),
+//!     cut: QCutSettings { k_cut: 1, segmented: false, ..Default::default() },
+//! };
+//! let json = serde_json::to_value(&spec).unwrap();
+//! assert_eq!(json["type"], "q_cut");
+//! assert_eq!(BaselineSpec::from_json(&json).unwrap(), spec);
+//!
 //! let world = optinf_envs::GridWorld::named("two_rooms").unwrap();
 //! let run = run_baseline(&spec, &world, 3, 7).unwrap();
 //! assert_eq!(run.steps_to_goal.len(), 3);
@@ -62,47 +69,53 @@ use std::collections::BTreeMap;
 use optinf_envs::GridWorld;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::rng::seeded;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use experience::GridDynamics;
-use lcut::{LCutDiscovery, LCutSettings};
-use q_learning::LearnerSettings;
-use qcut::{NewOption, QCutDiscovery, QCutSettings};
-use replay::ReplaySettings;
+use lcut::LCutDiscovery;
+use qcut::{NewOption, QCutDiscovery};
 use smdp::Agent;
+
+pub use lcut::LCutSettings;
+pub use q_learning::{LearnerSettings, OptionQInit};
+pub use qcut::QCutSettings;
+pub use replay::{ReplayMethod, ReplaySettings};
 
 /// Which baseline to run, with its settings (module docs). JSON: `{"type": "q_learning" |
 /// "q_cut" | "l_cut", "learner": {..}, "replay": {..}, "cut": {..}}`, every group optional.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum BaselineSpec {
     /// Flat ε-greedy Q-learning over the primitives (the same learner with no options).
     QLearning {
-        /// The learner (`docs/algorithms.md#smdp-q-learning`; the option fields are not used).
+        /// The learner (`docs/algorithms.md#smdp-q-learning`; its option fields are not used). Optional: every field has a default.
         #[serde(default)]
         learner: LearnerSettings,
     },
-    /// Q-Cut (`docs/algorithms.md#q-cut`).
+    /// Q-Cut (`docs/algorithms.md#q-cut`): options from s–t minimum cuts of the global transition
+    /// graph.
     QCut {
-        /// The learner (`docs/algorithms.md#smdp-q-learning`).
+        /// The learner over primitives and options. Optional: every field has a default.
         #[serde(default)]
         learner: LearnerSettings,
-        /// Option policies by replay (`docs/algorithms.md#option-replay`).
+        /// The option policies' experience replay. Optional: every field has a default.
         #[serde(default)]
         replay: ReplaySettings,
-        /// The cut (`docs/algorithms.md#q-cut`).
+        /// The cuts, their acceptance and their schedule. Optional: every field has a default.
         #[serde(default)]
         cut: QCutSettings,
     },
-    /// L-Cut (`docs/algorithms.md#l-cut`).
+    /// L-Cut (`docs/algorithms.md#l-cut`): subgoals from normalized cuts of each episode's local
+    /// graph.
     LCut {
-        /// The learner (`docs/algorithms.md#smdp-q-learning`).
+        /// The learner over primitives and options. Optional: every field has a default.
         #[serde(default)]
         learner: LearnerSettings,
-        /// Option policies by replay (`docs/algorithms.md#option-replay`).
+        /// The option policies' experience replay. Optional: every field has a default.
         #[serde(default)]
         replay: ReplaySettings,
-        /// The local cuts and the subgoal test (`docs/algorithms.md#l-cut`).
+        /// The local cuts and the subgoal test. Optional: every field has a default.
         #[serde(default)]
         cut: LCutSettings,
     },
@@ -166,6 +179,21 @@ impl BaselineSpec {
             })?;
         spec.validate()?;
         Ok(spec)
+    }
+
+    /// The JSON Schema of a baseline spec (a comparison's `"baseline"` object): one of the
+    /// three kinds, each with its groups of settings, every field described; unknown fields
+    /// are refused. Made with the project's generator
+    /// ([`optinf_framework::settings::schema_generator`]), so it can be embedded in a larger
+    /// document.
+    pub fn schema() -> serde_json::Value {
+        let mut schema = optinf_framework::settings::schema_generator()
+            .into_root_schema_for::<BaselineSpec>()
+            .to_value();
+        if let Some(object) = schema.as_object_mut() {
+            object.remove("$schema");
+        }
+        schema
     }
 
     /// Checks every setting before any work starts.

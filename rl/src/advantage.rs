@@ -21,10 +21,11 @@
 //! `mean` does poorly on the grid worlds and the default is `max` (every weight ≤ 1).
 
 use nalgebra::DMatrix;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// The baseline V(s) subtracted from Q(s,a) (`docs/algorithms.md#advantage-weights`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ValueBaseline {
     /// V(s) = max_a Q(s,a) (weights ≤ 1).
