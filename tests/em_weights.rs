@@ -4,45 +4,19 @@
 
 mod common;
 
-use common::{IidStates, build, sample, tabular_spec};
+use common::{IidStates, all_parameters, sample, tabular_model, two_option_truth};
 use nalgebra::DVector;
 use optinf_framework::em::{PreparedData, e_step, m_step};
 use optinf_framework::spec::EmSpec;
 use optinf_framework::{Dataset, OptionModel, RlWeights, Space};
 
-fn truth() -> OptionModel {
-    build(
-        &tabular_spec(
-            &[vec![0.6, 0.4], vec![0.3, 0.7]],
-            &[vec![0.2, 0.3], vec![0.25, 0.1]],
-            &[vec![0.7, 0.2, 0.1], vec![0.1, 0.2, 0.7]],
-            0.0,
-        ),
-        &Space::discrete(2),
-        &Space::discrete(3),
-    )
-}
-
 fn start() -> OptionModel {
-    build(
-        &tabular_spec(
-            &[vec![0.5, 0.5], vec![0.5, 0.5]],
-            &[vec![0.4, 0.4], vec![0.4, 0.4]],
-            &[vec![0.5, 0.3, 0.2], vec![0.2, 0.3, 0.5]],
-            0.0,
-        ),
-        &Space::discrete(2),
-        &Space::discrete(3),
+    tabular_model(
+        &[vec![0.5, 0.5], vec![0.5, 0.5]],
+        &[vec![0.4, 0.4], vec![0.4, 0.4]],
+        &[vec![0.5, 0.3, 0.2], vec![0.2, 0.3, 0.5]],
+        0.0,
     )
-}
-
-fn all_parameters(m: &OptionModel) -> Vec<f64> {
-    let mut v = m.activation().component.parameters();
-    for o in 0..m.options() {
-        v.extend(m.terminations()[o].component.parameters());
-        v.extend(m.sub_policies()[o].component.parameters());
-    }
-    v
 }
 
 fn em() -> EmSpec {
@@ -57,15 +31,10 @@ fn em() -> EmSpec {
 
 /// Trajectories of different lengths (horizons 30, 50, 80).
 fn data() -> Dataset {
-    let t = truth();
+    let t = two_option_truth(0.0);
     let mut parts = Vec::new();
     for (i, h) in [30usize, 50, 80].iter().enumerate() {
-        let mut env = IidStates {
-            states: 2,
-            actions: 3,
-            horizon: *h,
-            t: 0,
-        };
+        let mut env = IidStates::new(2, 3, *h);
         parts.extend(sample(&t, &mut env, 1, 100 + i as u64).into_trajectories());
     }
     Dataset::new(Space::discrete(2), Space::discrete(3), parts).unwrap()
@@ -171,32 +140,19 @@ fn damping_is_an_exact_convex_mix() {
 #[test]
 fn an_option_without_posterior_mass_keeps_its_parameters() {
     // Actions 0 and 2 only; option 1 puts all its mass on action 1.
-    let t = build(
-        &tabular_spec(
-            &[vec![1.0, 0.0], vec![1.0, 0.0]],
-            &[vec![0.2, 0.2], vec![0.2, 0.2]],
-            &[vec![0.5, 0.0, 0.5], vec![0.0, 1.0, 0.0]],
-            0.0,
-        ),
-        &Space::discrete(2),
-        &Space::discrete(3),
+    let t = tabular_model(
+        &[vec![1.0, 0.0], vec![1.0, 0.0]],
+        &[vec![0.2, 0.2], vec![0.2, 0.2]],
+        &[vec![0.5, 0.0, 0.5], vec![0.0, 1.0, 0.0]],
+        0.0,
     );
-    let mut env = IidStates {
-        states: 2,
-        actions: 3,
-        horizon: 60,
-        t: 0,
-    };
+    let mut env = IidStates::new(2, 3, 60);
     let data = sample(&t, &mut env, 3, 9);
-    let mut m = build(
-        &tabular_spec(
-            &[vec![0.5, 0.5], vec![0.5, 0.5]],
-            &[vec![0.3, 0.3], vec![0.7, 0.6]],
-            &[vec![0.4, 0.2, 0.4], vec![1e-300, 1.0 - 2e-300, 1e-300]],
-            0.0,
-        ),
-        &Space::discrete(2),
-        &Space::discrete(3),
+    let mut m = tabular_model(
+        &[vec![0.5, 0.5], vec![0.5, 0.5]],
+        &[vec![0.3, 0.3], vec![0.7, 0.6]],
+        &[vec![0.4, 0.2, 0.4], vec![1e-300, 1.0 - 2e-300, 1e-300]],
+        0.0,
     );
     let before_sub = m.sub_policies()[1].component.parameters();
     let before_term = m.terminations()[1].component.parameters();

@@ -1,4 +1,5 @@
-//! Helpers shared by the workspace integration tests.
+//! Helpers shared by the workspace integration tests. A test file includes them with
+//! `mod common;`, a test directory's `main.rs` with `#[path = "../common/mod.rs"] mod common;`.
 #![allow(dead_code, clippy::unwrap_used)]
 
 use optinf_framework::data::{Action, Dataset};
@@ -19,6 +20,18 @@ pub struct IidStates {
     pub actions: usize,
     pub horizon: usize,
     pub t: usize,
+}
+
+impl IidStates {
+    /// `states` states and `actions` actions, episodes of `horizon` steps.
+    pub fn new(states: usize, actions: usize, horizon: usize) -> Self {
+        Self {
+            states,
+            actions,
+            horizon,
+            t: 0,
+        }
+    }
 }
 
 impl Environment for IidStates {
@@ -71,6 +84,42 @@ pub fn tabular_spec(
         "sub_policy": sub_policy.iter().map(|p| json!({"type": "categorical", "pseudo_count": pseudo_count, "probs": p})).collect::<Vec<_>>(),
         "init": {"type": "none"}
     })
+}
+
+/// A tabular model with the given tables, on the spaces they imply: Discrete(rows of
+/// `activation`) states and Discrete(length of a `sub_policy` row) actions.
+pub fn tabular_model(
+    activation: &[Vec<f64>],
+    termination: &[Vec<f64>],
+    sub_policy: &[Vec<f64>],
+    pseudo_count: f64,
+) -> OptionModel {
+    build(
+        &tabular_spec(activation, termination, sub_policy, pseudo_count),
+        &Space::discrete(activation.len()),
+        &Space::discrete(sub_policy[0].len()),
+    )
+}
+
+/// The two-option tabular model on Discrete(2) states and Discrete(3) actions that the EM tests
+/// sample their data from: option 0 prefers action 0, option 1 action 2.
+pub fn two_option_truth(pseudo_count: f64) -> OptionModel {
+    tabular_model(
+        &[vec![0.6, 0.4], vec![0.3, 0.7]],
+        &[vec![0.2, 0.3], vec![0.25, 0.1]],
+        &[vec![0.7, 0.2, 0.1], vec![0.1, 0.2, 0.7]],
+        pseudo_count,
+    )
+}
+
+/// Every parameter of `m`: the activation's, then each option's termination and sub-policy.
+pub fn all_parameters(m: &OptionModel) -> Vec<f64> {
+    let mut v = m.activation().component.parameters();
+    for o in 0..m.options() {
+        v.extend(m.terminations()[o].component.parameters());
+        v.extend(m.sub_policies()[o].component.parameters());
+    }
+    v
 }
 
 /// Builds a model from a JSON spec against the given spaces.
