@@ -116,7 +116,7 @@ fn fit_then_score_as_in_the_readme() {
 }
 
 // Bad input on the command line (a one-line error and a non-zero exit) is catalogued in
-// tests/bad_input.rs.
+// tests/bad_input/ (command_line/).
 
 #[test]
 fn list_shows_kinds_with_their_origin() {

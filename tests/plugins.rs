@@ -4,9 +4,11 @@
 
 #![allow(clippy::unwrap_used)]
 
+#[path = "common/plugin_libs.rs"]
+mod plugin_libs;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::OnceLock;
 
 use optinf_framework::data::{Action, Actions, Dataset, Trajectory};
 use optinf_framework::em::{EmWarning, Silent, fit};
@@ -21,54 +23,23 @@ use optinf_rl::rl_loop::{RlSettings, run_rl};
 use rand::{Rng, RngExt};
 use serde_json::{Value, json};
 
-/// The folder the test binary's profile writes libraries to (`target/<profile>`).
-fn profile_dir() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    exe.parent().unwrap().parent().unwrap().to_path_buf()
-}
+/// Every plugin crate: the examples and the broken fixtures.
+const PLUGINS: &[&str] = &[
+    "optinf-plugin-squashed-gaussian",
+    "optinf-plugin-mountain-car",
+    "optinf-plugin-rwr-weighter",
+    "optinf-test-plugin-broken-abi",
+    "optinf-test-plugin-no-entry",
+    "optinf-test-plugin-misbehaving",
+    "optinf-test-plugin-unnamed",
+    "optinf-test-plugin-panicking-declaration",
+    "optinf-test-plugin-linear-gaussian",
+];
 
-/// Builds every plugin crate (examples and broken fixtures) once, with the profile of this test.
-fn built() -> &'static PathBuf {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let mut cmd = Command::new(cargo);
-        cmd.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-            .arg("build")
-            .arg("--quiet");
-        if !cfg!(debug_assertions) {
-            cmd.arg("--release");
-        }
-        for p in [
-            "optinf-plugin-squashed-gaussian",
-            "optinf-plugin-mountain-car",
-            "optinf-plugin-rwr-weighter",
-            "optinf-test-plugin-broken-abi",
-            "optinf-test-plugin-no-entry",
-            "optinf-test-plugin-misbehaving",
-            "optinf-test-plugin-unnamed",
-            "optinf-test-plugin-panicking-declaration",
-            "optinf-test-plugin-linear-gaussian",
-        ] {
-            cmd.args(["-p", p]);
-        }
-        let out = cmd.output().unwrap();
-        assert!(
-            out.status.success(),
-            "building the plugins failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        profile_dir()
-    })
-}
-
+/// The path of plugin library `name`, one of [`PLUGINS`] (all built on first use, with the
+/// profile of this test).
 fn lib(name: &str) -> PathBuf {
-    let file = format!(
-        "{}{name}{}",
-        std::env::consts::DLL_PREFIX,
-        std::env::consts::DLL_SUFFIX
-    );
-    built().join(file)
+    plugin_libs::library("the plugins", PLUGINS, name)
 }
 
 fn registry_with(names: &[&str]) -> Registry {

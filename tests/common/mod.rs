@@ -1,5 +1,7 @@
 //! Helpers shared by the workspace integration tests. A test file includes them with
 //! `mod common;`, a test directory's `main.rs` with `#[path = "../common/mod.rs"] mod common;`.
+//! The plugin builder beside this file, `plugin_libs.rs`, is included on its own by the tests that
+//! load plugin libraries.
 #![allow(dead_code, clippy::unwrap_used)]
 
 use optinf_framework::data::{Action, Dataset};
