@@ -76,7 +76,7 @@ pub struct QCutSettings {
     /// smallest ratio, an integer ≥ 0. Default 0.
     pub extra_sinks: usize,
     /// Residual capacities at or below this count as saturated, in transition probabilities:
-    /// in [0, 1e-3). Default 1e-12 (see [`crate::maxflow`]).
+    /// in [0, 1e-3). Default 1e-12.
     #[schemars(range(min = 0.0), extend("exclusiveMaximum" = 1e-3))]
     pub tolerance: f64,
     /// The replay memory of the option policies: the last this many episodes, an integer ≥ 1.
