@@ -26,6 +26,7 @@ use serde_json::{Value, json};
 /// Every plugin crate: the examples and the broken fixtures.
 const PLUGINS: &[&str] = &[
     "optinf-plugin-squashed-gaussian",
+    "optinf-plugin-laplace",
     "optinf-plugin-mountain-car",
     "optinf-plugin-rwr-weighter",
     "optinf-test-plugin-broken-abi",
@@ -62,6 +63,7 @@ fn plugin_error(e: Error) -> PluginError {
 fn every_example_plugin_passes_the_conformance_kit_through_the_boundary() {
     for name in [
         "optinf_plugin_squashed_gaussian",
+        "optinf_plugin_laplace",
         "optinf_plugin_mountain_car",
         "optinf_plugin_rwr_weighter",
     ] {
@@ -298,6 +300,64 @@ fn a_plugin_fits_notes_reach_the_em_warnings() {
         ),
         "{:?}",
         out.warnings
+    );
+}
+
+/// The guide's plugin (plugins/laplace) through the boundary: its general "parameter at its
+/// bound" fit note crosses as JSON and becomes an EM warning naming the component and the
+/// parameter when every action of the data is the same (the fitted scale is then 0 < min_scale).
+#[test]
+fn a_parameter_at_its_bound_reaches_the_em_warnings_from_a_plugin() {
+    let registry = registry_with(&["optinf_plugin_laplace"]);
+    let states: Vec<Vec<f64>> = (0..30).map(|t| vec![t as f64 / 30.0]).collect();
+    let data = Dataset::new(
+        Space::boxed(vec![0.0], vec![1.0]),
+        Space::unbounded(1),
+        vec![Trajectory::from_rows(&states, Actions::from_rows(&vec![vec![0.25]; 30], 1)).unwrap()],
+    )
+    .unwrap();
+    let spec = json!({
+        "options": 1,
+        "activation": {"type": "softmax"},
+        "termination": {"type": "constant", "p": 0.1},
+        "sub_policy": {"type": "laplace/constant", "min_scale": 0.01},
+        "init": {"type": "none"}
+    });
+    let spec = OptionModel::parse_spec(&spec.to_string(), "fit").unwrap();
+    let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
+    let em = EmSpec {
+        iterations: 3,
+        ..EmSpec::default()
+    };
+    let out = fit(&mut model, &data, None, &spec.init, 0, &em, &mut Silent).unwrap();
+    let warning = out
+        .warnings
+        .iter()
+        .find(|w| matches!(w, EmWarning::ParameterAtBound { .. }));
+    assert_eq!(
+        warning,
+        Some(&EmWarning::ParameterAtBound {
+            component: "sub_policy[0]".into(),
+            kind: "laplace/constant".into(),
+            parameter: "scale".into(),
+            raised: 1,
+            count: 1,
+            bound: 0.01,
+        }),
+        "{:?}",
+        out.warnings
+    );
+    let text = warning.unwrap().to_string();
+    assert!(
+        text.starts_with(
+            "sub_policy[0] (laplace/constant): 1 of 1 values of `scale` held at their bound 1e-2"
+        ),
+        "{text}"
+    );
+    // The location is the data's one action, and the scale its floor.
+    assert_eq!(
+        model.sub_policies()[0].component.parameters(),
+        vec![0.25, 0.01]
     );
 }
 

@@ -139,6 +139,20 @@ pub enum FitNote {
         /// The variance floor (min_std²).
         floor: f64,
     },
+    /// `raised` of the `count` values of the parameter `parameter` came out beyond the bound
+    /// `bound` (a scale floor, say) and were held at it: the general form of
+    /// [`FitNote::VarianceAtFloor`] for any family and any parameter, e.g. the scale of a
+    /// non-Gaussian sub-policy.
+    ParameterAtBound {
+        /// The parameter's name as the kind's spec or docs call it, e.g. `scale`.
+        parameter: String,
+        /// Values held at the bound.
+        raised: usize,
+        /// Values of the parameter.
+        count: usize,
+        /// The bound.
+        bound: f64,
+    },
 }
 
 impl FitReport {
@@ -167,7 +181,9 @@ impl FitReport {
 
 /// What every learned component shares: its kind, its JSON form and a flat parameter vector.
 pub trait Parametric {
-    /// The registered kind, e.g. `softmax`.
+    /// The registered kind, e.g. `softmax`; for a plugin's kind the namespaced name it is
+    /// registered under, `plugin/kind` (e.g. `laplace/constant`): a saved model writes it as the
+    /// component's `"type"`, and the conformance kit's `kind_name` check compares the two.
     fn kind(&self) -> &str;
 
     /// The parameters as a JSON object (without `"type"` and `"features"`, which the model
@@ -185,7 +201,7 @@ pub trait Parametric {
 
 /// A feature map φ: one node of the spec's feature graph.
 pub trait FeatureMap: Send + Sync + Debug {
-    /// The registered kind, e.g. `polynomial`.
+    /// The registered kind, e.g. `polynomial` (a plugin's: its namespaced name, `plugin/kind`).
     fn kind(&self) -> &str;
 
     /// Width of the input rows.

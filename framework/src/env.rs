@@ -27,7 +27,7 @@ pub struct Step {
 /// An episodic environment. All randomness comes from the `rng` passed in, so an episode is a
 /// function of the seed.
 pub trait Environment: Send + Debug {
-    /// The registered kind, e.g. `pendulum`.
+    /// The registered kind, e.g. `pendulum` (a plugin's: its namespaced name, `plugin/kind`).
     fn kind(&self) -> &str;
 
     /// The space of observations.

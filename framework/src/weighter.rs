@@ -112,7 +112,7 @@ pub trait ModelView {
 
 /// A reinforcement learner that proposes RL weights for a batch of rollouts.
 pub trait Weighter: Send + Debug {
-    /// The registered kind, e.g. `lspi`.
+    /// The registered kind, e.g. `lspi` (a plugin's: its namespaced name, `plugin/kind`).
     fn kind(&self) -> &str;
 
     /// RL weights for every step of `batch` (which carries rewards), given a view of the current

@@ -271,6 +271,11 @@ pub fn m_step(
                     dims: *dims,
                     floor: *floor,
                 }),
+                FitNote::ParameterAtBound { .. } => warnings.extend(at_bound(
+                    note,
+                    format!("sub_policy[{o}]"),
+                    model.sub_policies()[o].component.kind(),
+                )),
             }
         }
         sub_reports.push(report);
@@ -312,6 +317,13 @@ pub fn m_step(
             c.fit(phi, &targets, sw)
         })
         .map_err(|e| e.within(format!("M-step of option {o}, termination[{o}]")))?;
+        for note in &report.notes {
+            warnings.extend(at_bound(
+                note,
+                format!("termination[{o}]"),
+                model.terminations()[o].component.kind(),
+            ));
+        }
         term_reports.push(report);
     }
 
@@ -341,6 +353,13 @@ pub fn m_step(
         })
         .map_err(|e| e.within("M-step, activation"))?
     };
+    for note in &activation.notes {
+        warnings.extend(at_bound(
+            note,
+            "activation".into(),
+            model.activation().component.kind(),
+        ));
+    }
     Ok(MStepReport {
         kept_options,
         activation,
@@ -349,4 +368,25 @@ pub fn m_step(
         skipped: false,
         warnings,
     })
+}
+
+/// The warning of a fit's general [`FitNote::ParameterAtBound`] about `component` (`None` for
+/// other notes).
+fn at_bound(note: &FitNote, component: String, kind: &str) -> Option<EmWarning> {
+    match note {
+        FitNote::ParameterAtBound {
+            parameter,
+            raised,
+            count,
+            bound,
+        } => Some(EmWarning::ParameterAtBound {
+            component,
+            kind: kind.to_string(),
+            parameter: parameter.clone(),
+            raised: *raised,
+            count: *count,
+            bound: *bound,
+        }),
+        FitNote::VarianceAtFloor { .. } => None,
+    }
 }

@@ -95,6 +95,22 @@ pub enum EmWarning {
         /// The largest magnitude.
         max_abs: f64,
     },
+    /// A fit held values of one of its parameters at a bound (a fit's
+    /// [`FitNote::ParameterAtBound`](crate::component::FitNote::ParameterAtBound)).
+    ParameterAtBound {
+        /// The component's place, e.g. `sub_policy[1]`.
+        component: String,
+        /// The component kind.
+        kind: String,
+        /// The parameter.
+        parameter: String,
+        /// Values held at the bound.
+        raised: usize,
+        /// Values of the parameter.
+        count: usize,
+        /// The bound.
+        bound: f64,
+    },
 }
 
 impl EmWarning {
@@ -104,6 +120,18 @@ impl EmWarning {
         match (self, other) {
             (VarianceAtFloor { option: a, .. }, VarianceAtFloor { option: b, .. })
             | (UnusedOption { option: a, .. }, UnusedOption { option: b, .. }) => a == b,
+            (
+                ParameterAtBound {
+                    component: a,
+                    parameter: i,
+                    ..
+                },
+                ParameterAtBound {
+                    component: b,
+                    parameter: j,
+                    ..
+                },
+            ) => a == b && i == j,
             (
                 HugeFeatures {
                     node: a, column: i, ..
@@ -184,6 +212,17 @@ impl fmt::Display for EmWarning {
             } => write!(
                 f,
                 "feature values up to {max_abs:.1e} in column {column} of node `{node}`: probabilities saturate and least squares loses precision; scale the inputs or set the space bounds (and read them through a polynomial or fourier node)"
+            ),
+            EmWarning::ParameterAtBound {
+                component,
+                kind,
+                parameter,
+                raised,
+                count,
+                bound,
+            } => write!(
+                f,
+                "{component} ({kind}): {raised} of {count} values of `{parameter}` held at their bound {bound:e}; the data weighted to this component (few or identical samples) ask for a value beyond it — give the option more data, or change the bound in the spec if the data are right"
             ),
             EmWarning::TinyFeatures {
                 node,

@@ -47,6 +47,15 @@ fn note_to_json(note: &FitNote) -> Value {
         } => json!({
             "kind": "variance_at_floor", "raised": raised, "dims": dims, "floor": floor,
         }),
+        FitNote::ParameterAtBound {
+            parameter,
+            raised,
+            count,
+            bound,
+        } => json!({
+            "kind": "parameter_at_bound", "parameter": parameter, "raised": raised,
+            "count": count, "bound": bound,
+        }),
     }
 }
 
@@ -59,6 +68,12 @@ fn note_from_json(v: &Value) -> Option<FitNote> {
             raised: usize::try_from(v["raised"].as_u64()?).ok()?,
             dims: usize::try_from(v["dims"].as_u64()?).ok()?,
             floor: v["floor"].as_f64()?,
+        }),
+        "parameter_at_bound" => Some(FitNote::ParameterAtBound {
+            parameter: v["parameter"].as_str()?.to_string(),
+            raised: usize::try_from(v["raised"].as_u64()?).ok()?,
+            count: usize::try_from(v["count"].as_u64()?).ok()?,
+            bound: v["bound"].as_f64()?,
         }),
         _ => None,
     }

@@ -1,25 +1,28 @@
 //! The [`conformance_tests!`](crate::conformance_tests) macro: one `#[test]` per listed kind.
 
 /// Generates one `#[test]` per listed kind, each running the conformance kit and failing with the
-/// whole report when a check fails. Plugin authors invoke it in a test file:
+/// whole report when a check fails. Plugin authors invoke it in a test file of their crate, with
+/// the kinds under their namespaced names (`plugins/laplace/tests/contexts.rs` is this example,
+/// compiled and run in CI for the guide's plugin):
 ///
 /// ```ignore
 /// use optinf_framework::conformance::{component_context, feature_context};
-/// use optinf_framework::Space;
-/// use serde_json::json;
+/// use optinf_framework::registry::Registry;
+/// use optinf_framework::serde_json::json;
+/// use optinf_framework::space::Space;
 ///
-/// fn registry() -> optinf_framework::Registry {
-///     let mut r = optinf_framework::Registry::new();
-///     my_plugin::register(&mut r).unwrap();
+/// fn registry() -> Registry {
+///     let mut r = Registry::new();
+///     my_plugin::declare().register(&mut r).expect("the kinds register"); // as `mine/...`
 ///     r
 /// }
 ///
 /// optinf_framework::conformance_tests! {
 ///     registry = registry();
-///     feature_map rbf_conforms("rbf", json!({"centres": 9}), feature_context(Space::boxed(vec![-1.0], vec![1.0])));
-///     activation gating_conforms("gating", json!({}), component_context(Space::boxed(vec![-1.0; 3], vec![1.0; 3]), 3, Space::unbounded(1)));
-///     termination hazard_conforms("hazard", json!({}), component_context(Space::boxed(vec![-1.0; 3], vec![1.0; 3]), 3, Space::unbounded(1)));
-///     sub_policy vonmises_conforms("vonmises", json!({}), component_context(Space::boxed(vec![-1.0; 3], vec![1.0; 3]), 3, Space::unbounded(1)));
+///     feature_map rbf_conforms("mine/rbf", json!({"centres": 9}), feature_context(Space::boxed(vec![-1.0], vec![1.0])));
+///     activation gating_conforms("mine/gating", json!({}), component_context(Space::boxed(vec![-1.0; 3], vec![1.0; 3]), 3, Space::unbounded(1)));
+///     termination hazard_conforms("mine/hazard", json!({}), component_context(Space::boxed(vec![-1.0; 3], vec![1.0; 3]), 3, Space::unbounded(1)));
+///     sub_policy vonmises_conforms("mine/vonmises", json!({}), component_context(Space::boxed(vec![-1.0; 3], vec![1.0; 3]), 3, Space::unbounded(1)));
 ///     send_sync types_are_send_sync(my_plugin::Rbf, my_plugin::VonMises);
 /// }
 /// ```
