@@ -87,6 +87,10 @@ macro_rules! parametric_from_field {
             fn set_parameters(&mut self, parameters: &[f64]) -> optinf_framework::Result<()> {
                 self.$field.set_parameters($place, parameters)
             }
+
+            fn free_parameters(&self) -> usize {
+                self.$field.free_parameters()
+            }
         }
     };
 }

@@ -162,6 +162,11 @@ impl Logit {
         self.model.flat()
     }
 
+    /// Free parameters: all of the (K − 1) × d weights (the first class's are fixed at 0).
+    pub(crate) fn free_parameters(&self) -> usize {
+        self.parameters().len()
+    }
+
     /// Sets the weights from [`Logit::parameters`]' layout (input errors name `place`).
     pub(crate) fn set_parameters(&mut self, place: &str, parameters: &[f64]) -> Result<()> {
         self.model.set_flat(place, parameters)

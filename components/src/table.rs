@@ -146,6 +146,11 @@ impl StateTable {
         self.probs.iter().flatten().copied().collect()
     }
 
+    /// Free parameters: n (m − 1), every row summing to one.
+    pub(crate) fn free_parameters(&self) -> usize {
+        self.probs.iter().map(|r| r.len().saturating_sub(1)).sum()
+    }
+
     /// Sets the probabilities from [`StateTable::parameters`]' layout (input errors name `place`).
     pub(crate) fn set_parameters(&mut self, place: &str, parameters: &[f64]) -> Result<()> {
         set_table(place, &mut self.probs, parameters)

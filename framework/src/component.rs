@@ -197,6 +197,14 @@ pub trait Parametric {
 
     /// Sets the parameters from a vector of the length [`Parametric::parameters`] gives.
     fn set_parameters(&mut self, parameters: &[f64]) -> Result<()>;
+
+    /// The number of free parameters, the p of the BIC (`docs/algorithms.md#option-selection`):
+    /// the length of [`Parametric::parameters`] less the constraints between them (a
+    /// probability row of m entries has m − 1 free). The default is the length, right for
+    /// unconstrained parameters; a kind with constrained ones says so.
+    fn free_parameters(&self) -> usize {
+        self.parameters().len()
+    }
 }
 
 /// A feature map φ: one node of the spec's feature graph.

@@ -67,6 +67,8 @@ pub mod policy;
 pub mod registry;
 pub mod rng;
 pub mod schema;
+#[cfg(feature = "engine")]
+pub mod select;
 pub mod settings;
 pub mod space;
 pub mod spec;

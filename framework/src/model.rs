@@ -124,17 +124,20 @@ impl OptionModel {
         observation_space: Option<&Space>,
         action_space: Option<&Space>,
     ) -> Result<Self> {
-        if spec.options == 0 {
+        if let Some(auto) = spec.options.auto() {
+            auto.validate()?;
+        }
+        if spec.options.max() == 0 {
             return Err(
                 SpecError::invalid("options", "0 options: a model needs at least one").into(),
             );
         }
-        if spec.options > MAX_OPTIONS {
+        if spec.options.max() > MAX_OPTIONS {
             return Err(SpecError::invalid(
                 "options",
                 format!(
                     "{} options exceed the limit of {MAX_OPTIONS} (the paper uses 2 to 8)",
-                    spec.options
+                    spec.options.max()
                 ),
             )
             .into());
@@ -166,7 +169,7 @@ impl OptionModel {
         obs.validate("observation")?;
         act.validate("action")?;
         let graph = FeatureGraph::build(&spec.features, &obs, registry)?;
-        let k = spec.options;
+        let k = spec.options.max();
 
         let context = |place: &str,
                        node: &str,
@@ -350,7 +353,7 @@ impl OptionModel {
         ModelSpec {
             format: Some(MODEL_FORMAT.into()),
             version: Some(MODEL_VERSION),
-            options: self.options,
+            options: self.options.into(),
             seed: self.seed,
             observation_space: Some(self.observation_space.clone()),
             action_space: Some(self.action_space.clone()),

@@ -18,6 +18,9 @@ pub fn seeded(seed: u64, stream: u64) -> ChaCha8Rng {
 pub mod streams {
     /// Model initialisation.
     pub const INIT: u64 = 1;
+    /// Choosing the number of options: the folds of cross-validation and the Monte Carlo
+    /// estimates of the divergence between two options.
+    pub const SELECTION: u64 = 2;
     /// Rollouts: episode `i` uses `ROLLOUT_BASE + i`.
     pub const ROLLOUT_BASE: u64 = 1 << 32;
 }

@@ -25,7 +25,7 @@ const LAYERS: &[&[&str]] = &[
     &["graph"],
     &["model"],
     &["em"],
-    &["policy"],
+    &["policy", "select"],
     // The conformance kit (feature `conformance`).
     &["conformance"],
 ];

@@ -165,8 +165,7 @@ pub fn run_job(
         }
         (Some(DataSource::File { path }), None) => Dataset::read(path)?,
     };
-    let model_spec = OptionModel::spec_from_value(spec.model.clone(), "model")?;
-    let mut model = OptionModel::for_data(&model_spec, registry, &demonstrations)?;
+    let mut model_spec = OptionModel::spec_from_value(spec.model.clone(), "model")?;
     let mut history = Vec::new();
     let mut observer = |r: &IterationReport| -> Result<()> {
         history.push(r.clone());
@@ -174,16 +173,31 @@ pub fn run_job(
             format!("EM iteration {} of {variant}, seed {seed}", r.iteration)
         })
     };
-    let fitted = fit(
-        &mut model,
-        &demonstrations,
-        None,
-        &model_spec.init,
-        seed,
-        &model_spec.em,
-        &mut observer,
-    )?;
-    let outcome = fitted;
+    let (mut model, outcome, auto) = if let Some(auto) = model_spec.options.auto().cloned() {
+        // The number of options is chosen from the demonstrations (the history is the chosen
+        // fit's).
+        model_spec.seed = seed;
+        let fit = optinf_framework::select::fit_auto(
+            &model_spec,
+            registry,
+            &demonstrations,
+            &mut observer,
+        )?;
+        let summary = optinf_framework::select::fitted_summary(&auto, &fit.report);
+        (fit.model, fit.outcome, Some(summary))
+    } else {
+        let mut model = OptionModel::for_data(&model_spec, registry, &demonstrations)?;
+        let outcome = fit(
+            &mut model,
+            &demonstrations,
+            None,
+            &model_spec.init,
+            seed,
+            &model_spec.em,
+            &mut observer,
+        )?;
+        (model, outcome, None)
+    };
     let mut summary = json!({
         "experiment": spec.name,
         "variant": variant,
@@ -196,6 +210,9 @@ pub fn run_job(
     });
     if !outcome.warnings.is_empty() {
         summary["warnings"] = json!(outcome.warning_messages());
+    }
+    if let Some(auto) = auto {
+        summary["options"] = auto;
     }
     model.set_fitted(summary);
     let (evaluation, rollouts) = evaluate(

@@ -33,22 +33,7 @@ pub fn run(
         super::run::print_loaded(&loaded);
     }
     let data = Dataset::read(data_path)?;
-    let mut model = OptionModel::for_data(&spec, &registry, &data)
-        .map_err(|e| e.within(spec_path.display()))?;
     let seed = seed.unwrap_or(spec.seed);
-    if !quiet {
-        eprintln!(
-            "fitting {} options to {} trajectories ({} steps) from {}",
-            model.options(),
-            data.len(),
-            data.total_steps(),
-            data_path.display()
-        );
-        eprintln!(
-            "{:>5}  {:>16}  {:>10}  option usage",
-            "iter", "log-likelihood", "rel.change"
-        );
-    }
     let mut observer = |r: &IterationReport| -> Result<(), Error> {
         if !quiet {
             let change = r
@@ -64,23 +49,79 @@ pub fn run(
         }
         Ok(())
     };
-    if spec.em.restarts > 1 && !quiet {
-        eprintln!(
-            "{} restarts; the one with the highest log-likelihood is shown",
-            spec.em.restarts
-        );
-    }
-    let fitted = fit(
-        &mut model,
-        &data,
-        None,
-        &spec.init,
-        seed,
-        &spec.em,
-        &mut observer,
-    )
-    .map_err(|e| e.within(data_path.display()))?;
-    let outcome = fitted;
+    let header = |k: usize| {
+        if !quiet {
+            eprintln!(
+                "fitting {k} options to {} trajectories ({} steps) from {}",
+                data.len(),
+                data.total_steps(),
+                data_path.display()
+            );
+            if spec.em.restarts > 1 {
+                eprintln!(
+                    "{} restarts; the one with the highest log-likelihood is shown",
+                    spec.em.restarts
+                );
+            }
+            eprintln!(
+                "{:>5}  {:>16}  {:>10}  option usage",
+                "iter", "log-likelihood", "rel.change"
+            );
+        }
+    };
+    let (mut model, outcome, auto) = if let Some(auto) = spec.options.auto() {
+        // The number of options is chosen from the data; the chosen fit's iterations are shown.
+        let mut spec = spec.clone();
+        spec.seed = seed;
+        if !quiet {
+            eprintln!(
+                "choosing the number of options ({}, {} to {}) for {} trajectories",
+                serde_json::to_value(auto.strategy)
+                    .unwrap_or_default()
+                    .as_str()
+                    .unwrap_or("?"),
+                auto.min,
+                auto.max,
+                data.len()
+            );
+        }
+        let fit = optinf_framework::select::fit_auto(
+            &spec,
+            &registry,
+            &data,
+            &mut |r: &IterationReport| {
+                if r.iteration == 0 {
+                    header(r.option_usage.len());
+                }
+                observer(r)
+            },
+        )
+        .map_err(|e| e.within(spec_path.display()))?;
+        if !quiet {
+            eprint!("{}", fit.report.table());
+            eprintln!(
+                "chose {} options in {:.1} s",
+                fit.report.chosen, fit.report.seconds
+            );
+        }
+        let summary = optinf_framework::select::fitted_summary(auto, &fit.report);
+        (fit.model, fit.outcome, Some(summary))
+    } else {
+        let mut model = OptionModel::for_data(&spec, &registry, &data)
+            .map_err(|e| e.within(spec_path.display()))?;
+        header(model.options());
+        let outcome = fit(
+            &mut model,
+            &data,
+            None,
+            &spec.init,
+            seed,
+            &spec.em,
+            &mut observer,
+        )
+        .map_err(|e| e.within(data_path.display()))?;
+        (model, outcome, None)
+    };
     if !quiet {
         for w in &outcome.warnings {
             eprintln!("warning: {w}");
@@ -99,6 +140,9 @@ pub fn run(
     });
     if !outcome.warnings.is_empty() {
         summary["warnings"] = json!(outcome.warning_messages());
+    }
+    if let Some(auto) = auto {
+        summary["options"] = auto;
     }
     model.set_fitted(summary);
     model.save(out, overwrite(force))?;

@@ -154,6 +154,11 @@ impl Parametric for CategoricalSubPolicy {
     fn set_parameters(&mut self, parameters: &[f64]) -> Result<()> {
         set_table(PLACE, &mut self.probs, parameters)
     }
+
+    /// m − 1: the probabilities sum to one.
+    fn free_parameters(&self) -> usize {
+        self.probs[0].len().saturating_sub(1)
+    }
 }
 
 impl SubPolicy for CategoricalSubPolicy {

@@ -497,6 +497,17 @@ impl Parametric for LinearGaussian {
         *self = next;
         Ok(())
     }
+
+    /// d_a d weights plus d_a (d_a + 1)/2 for a full covariance (it is symmetric), d_a for a
+    /// diagonal one.
+    fn free_parameters(&self) -> usize {
+        let (da, d) = self.weights.shape();
+        da * d
+            + match self.covariance {
+                CovarianceKind::Full => da * (da + 1) / 2,
+                CovarianceKind::Diagonal => da,
+            }
+    }
 }
 
 impl SubPolicy for LinearGaussian {

@@ -37,7 +37,7 @@ use std::path::PathBuf;
 
 use serde_json::Value;
 
-use super::{EmSpec, InitSpec, MAX_OPTIONS, ModelSpec};
+use super::{AutoOptions, EmSpec, InitSpec, MAX_OPTIONS, ModelSpec, OptionCount};
 use crate::error::SpecError;
 use crate::settings::{KindSettings, Linked, family};
 use crate::space::Space;
@@ -49,7 +49,7 @@ const STATE: &str = "state";
 #[derive(Debug, Clone, Default)]
 #[must_use]
 pub struct ModelSpecBuilder {
-    options: Option<usize>,
+    options: Option<OptionCount>,
     seed: u64,
     observation_space: Option<Space>,
     action_space: Option<Space>,
@@ -85,7 +85,13 @@ impl ModelSpecBuilder {
 
     /// The number of options K.
     pub fn options(mut self, options: usize) -> Self {
-        self.options = Some(options);
+        self.options = Some(OptionCount::Fixed(options));
+        self
+    }
+
+    /// A number of options chosen from the data (`"options": {"auto": {...}}`).
+    pub fn auto_options(mut self, auto: AutoOptions) -> Self {
+        self.options = Some(OptionCount::Auto { auto });
         self
     }
 
@@ -194,10 +200,14 @@ impl ModelSpecBuilder {
         let options = self
             .options
             .ok_or_else(|| SpecError::invalid("options", "not set: call .options(K) with K ≥ 1"))?;
-        if options == 0 || options > MAX_OPTIONS {
+        if let Some(auto) = options.auto() {
+            auto.validate()?;
+        }
+        let k = options.max();
+        if k == 0 || k > MAX_OPTIONS {
             return Err(SpecError::invalid(
                 "options",
-                format!("{options} is outside 1 ..= {MAX_OPTIONS}"),
+                format!("{k} is outside 1 ..= {MAX_OPTIONS}"),
             ));
         }
         let missing = |what: &str| {

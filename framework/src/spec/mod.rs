@@ -32,7 +32,9 @@ use crate::error::SpecError;
 use crate::space::Space;
 
 mod builder;
+mod options;
 pub use builder::ModelSpecBuilder;
+pub use options::{AutoCriterion, AutoOptions, AutoStrategy, OptionCount};
 
 /// Name of the saved-model file format.
 pub const MODEL_FORMAT: &str = "optinf-model";
@@ -53,9 +55,9 @@ pub struct ModelSpec {
     /// The saved-model format version.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub version: Option<u32>,
-    /// Number of options K (at least 1, at most [`MAX_OPTIONS`]).
-    #[schemars(range(min = 1, max = 1000))]
-    pub options: usize,
+    /// Number of options K (at least 1, at most [`MAX_OPTIONS`]), or `{"auto": {...}}` to choose
+    /// it from the data ([`AutoOptions`]).
+    pub options: OptionCount,
     /// Seed of the initialisation (and of anything else random in fitting).
     #[serde(default)]
     pub seed: u64,
