@@ -1,9 +1,15 @@
 //! The E-step over a data set: component tables on the stacked batch, then the structured
 //! forward–backward recursion per trajectory, in parallel (rayon). Each trajectory's result
 //! depends only on its own rows, so the output is identical for any number of threads.
+//!
+//! With few options and several trajectories the recursion runs four trajectories at a time, one
+//! per lane ([`crate::em::batch`], `docs/algorithms.md#e-step-batch`), which gives the same bits
+//! as the per-trajectory kernel; so the choice of path, the grouping of trajectories into batches
+//! and the split of the batches between threads change no result.
 
 use rayon::prelude::*;
 
+use crate::em::batch::{BATCH_LANES, BatchWorkspace, forward_backward_batch};
 use crate::em::forward_backward::{Posterior, forward_backward_into};
 use crate::em::prepared::PreparedData;
 use crate::em::viterbi::{ViterbiPath, viterbi};
@@ -80,24 +86,89 @@ pub fn posteriors(tables: &OptionTables, spans: &[(usize, usize)]) -> Result<ESt
     Ok(out)
 }
 
+/// The most options for which [`posteriors_into`] takes the batch path: above four options a
+/// step's lane groups already give the per-trajectory kernel independent work.
+pub const BATCH_OPTIONS: usize = 4;
+/// The fewest trajectories for which [`posteriors_into`] takes the batch path (one full batch).
+pub const BATCH_MIN_TRAJECTORIES: usize = BATCH_LANES;
+/// The longest trajectory for which [`posteriors_into`] takes the batch path: the batch's
+/// workspace holds about 96 bytes per step and option for each of its four trajectories, 1.5
+/// times their posteriors; above this length the per-trajectory kernel is used.
+pub const BATCH_MAX_STEPS: usize = 1 << 16;
+
+/// Whether [`posteriors_into`] runs the batch kernel on these trajectories.
+pub fn takes_batch_path(options: usize, spans: &[(usize, usize)]) -> bool {
+    options <= BATCH_OPTIONS
+        && spans.len() >= BATCH_MIN_TRAJECTORIES
+        && spans.iter().all(|&(_, len)| len <= BATCH_MAX_STEPS)
+}
+
 /// [`posteriors`] into `out`, reusing its posteriors' allocations (the EM loop calls this once
 /// per iteration with the same `out`).
+///
+/// For at most [`BATCH_OPTIONS`] options and at least [`BATCH_MIN_TRAJECTORIES`] trajectories
+/// of at most [`BATCH_MAX_STEPS`] steps ([`takes_batch_path`]) the trajectories are sorted by
+/// length and run four at a time by [`forward_backward_batch`]; the posteriors are the same bits
+/// either way.
 pub fn posteriors_into(
     tables: &OptionTables,
     spans: &[(usize, usize)],
     out: &mut EStep,
 ) -> Result<()> {
     out.posteriors.resize_with(spans.len(), Posterior::default);
-    out.posteriors
+    if takes_batch_path(tables.options(), spans) {
+        batched_into(tables, spans, &mut out.posteriors)?;
+    } else {
+        one_by_one_into(tables, spans, &mut out.posteriors)?;
+    }
+    out.log_likelihood = out.posteriors.iter().map(Posterior::log_likelihood).sum();
+    Ok(())
+}
+
+/// The batch path of [`posteriors_into`]: trajectories in order of length (ties in index order),
+/// four per batch, the batches in parallel; the posteriors are moved into that order and back.
+fn batched_into(
+    tables: &OptionTables,
+    spans: &[(usize, usize)],
+    posteriors: &mut [Posterior],
+) -> Result<()> {
+    let mut order: Vec<usize> = (0..spans.len()).collect();
+    order.sort_by_key(|&i| spans[i].1);
+    let mut sorted: Vec<Posterior> = order
+        .iter()
+        .map(|&i| std::mem::take(&mut posteriors[i]))
+        .collect();
+    let result = sorted
+        .par_chunks_mut(BATCH_LANES)
+        .zip(order.par_chunks(BATCH_LANES))
+        .try_for_each_init(BatchWorkspace::default, |ws, (out, batch)| -> Result<()> {
+            let mut views = [tables.slice(0, 0); BATCH_LANES];
+            for (view, &i) in views.iter_mut().zip(batch) {
+                *view = tables.slice(spans[i].0, spans[i].1);
+            }
+            forward_backward_batch(&views[..batch.len()], out, ws)
+                .map_err(|(j, e)| e.in_trajectory(batch[j]).into())
+        });
+    for (post, &i) in sorted.into_iter().zip(&order) {
+        posteriors[i] = post;
+    }
+    result
+}
+
+/// The per-trajectory path of [`posteriors_into`], one task per trajectory.
+fn one_by_one_into(
+    tables: &OptionTables,
+    spans: &[(usize, usize)],
+    posteriors: &mut [Posterior],
+) -> Result<()> {
+    posteriors
         .par_iter_mut()
         .zip(spans.par_iter())
         .enumerate()
         .try_for_each(|(i, (post, (start, len)))| -> Result<()> {
             forward_backward_into(tables.slice(*start, *len), post)
                 .map_err(|e| e.in_trajectory(i).into())
-        })?;
-    out.log_likelihood = out.posteriors.iter().map(Posterior::log_likelihood).sum();
-    Ok(())
+        })
 }
 
 /// Runs the E-step on every trajectory.

@@ -112,12 +112,46 @@ impl Posterior {
     pub(crate) fn raw_mut(&mut self) -> &mut [f64] {
         &mut self.gamma
     }
+
+    /// Sizes the posterior for `steps × options` as the kernel does (γ keeps its allocation when
+    /// its length is already right; every entry is then overwritten by the caller): the batch
+    /// kernel's way in (`crate::em::batch`).
+    pub(crate) fn reset(&mut self, steps: usize, options: usize) {
+        self.steps = steps;
+        self.options = options;
+        if self.gamma.len() != 2 * steps * options {
+            self.gamma.clear();
+            self.gamma.resize(2 * steps * options, 0.0);
+        }
+        self.scratch.clear();
+        self.scratch.resize(steps, [0.0; 2]);
+    }
+
+    /// γ and the per-step factors (s_t, r_t) for the batch kernel to fill.
+    pub(crate) fn parts_mut(&mut self) -> (&mut [f64], &mut [[f64; 2]]) {
+        (&mut self.gamma, &mut self.scratch)
+    }
+
+    /// The kernel's per-step factors after a pass: s_t (the terminating mass before step t,
+    /// scaled) and r_t (the scale of row t − 1 the backward pass uses, 0 where s_t = 0), as
+    /// `docs/algorithms.md#e-step-scaling` defines them. Exposed for the tests that compare
+    /// kernels bit for bit.
+    #[doc(hidden)]
+    pub fn scales(&self) -> &[[f64; 2]] {
+        &self.scratch
+    }
+
+    /// Sets log p(τ) (the batch kernel's way out).
+    pub(crate) fn set_log_likelihood(&mut self, log_likelihood: f64) {
+        self.log_likelihood = log_likelihood;
+    }
 }
 
 const W: usize = 4;
 /// 2^64: the factor that brings a subnormal normaliser c_t into the normal range.
-const RESCUE: f64 = 18_446_744_073_709_551_616.0;
-const RESCUE_EXPONENT: i64 = 64;
+pub(crate) const RESCUE: f64 = 18_446_744_073_709_551_616.0;
+/// log₂ of [`RESCUE`].
+pub(crate) const RESCUE_EXPONENT: i64 = 64;
 /// How many steps [`prepare`] runs ahead of the recursion: enough for the exponentials of a
 /// step to be done when the recursion reaches it.
 const LOOKAHEAD: usize = 4;
@@ -257,7 +291,7 @@ fn prepare<L: Lanes, const TAIL: bool>(
 /// (1 − β) ℓ̃ and η ℓ̃ of one group. (A function, not a closure: closures are not inlined into
 /// the `target_feature` caller and would run as scalar calls.)
 #[inline(always)]
-fn likelihood_terms<L: Lanes>(l: L, eta: L, beta: L) -> (L, L) {
+pub(crate) fn likelihood_terms<L: Lanes>(l: L, eta: L, beta: L) -> (L, L) {
     (L::splat(1.0).sub(beta).mul(l), eta.mul(l))
 }
 
@@ -273,16 +307,16 @@ fn prepared<L: Lanes>(p: Option<(L, L)>) -> [f64; 2] {
 
 /// The factors of one forward step: the previous row's terminating mass s_{t-1} and scale
 /// g_{t-1}, and Σ_o η_t ℓ̃_t.
-struct ForwardStep<L> {
-    s: L,
-    g: L,
-    switch_total: L,
+pub(crate) struct ForwardStep<L> {
+    pub(crate) s: L,
+    pub(crate) g: L,
+    pub(crate) switch_total: L,
 }
 
 impl<L: Lanes> ForwardStep<L> {
     /// One group of [`ForwardStep::row`]: stores nothing, returns α̂_t(·,0).
     #[inline(always)]
-    fn group(&self, [keep, beta, ps, pw]: [L; 4], sums: &mut [L; 2]) -> L {
+    pub(crate) fn group(&self, [keep, beta, ps, pw]: [L; 4], sums: &mut [L; 2]) -> L {
         let u = pw.mul_add(self.s, ps);
         let w = beta.mul_add(self.switch_total, keep);
         sums[0] = u.mul_add(w, sums[0]);
@@ -335,7 +369,7 @@ impl<L: Lanes> ForwardStep<L> {
 /// The posterior of one group of a row from its backward factor b = B_t(o) (the scaled
 /// backward message): γ(·,0) = α̂(·,0) b and γ(·,1) = s η ℓ̃ b; adds η ℓ̃ b to `acc`.
 #[inline(always)]
-fn posterior_group<L: Lanes>(ps: L, pw: L, s: L, b: L, acc: &mut L) -> (L, L) {
+pub(crate) fn posterior_group<L: Lanes>(ps: L, pw: L, s: L, b: L, acc: &mut L) -> (L, L) {
     *acc = pw.mul_add(b, *acc);
     (ps.mul(b), pw.mul(s).mul(b))
 }
@@ -345,7 +379,12 @@ fn posterior_group<L: Lanes>(ps: L, pw: L, s: L, b: L, acc: &mut L) -> (L, L) {
 /// (r_t = g_{t-1}: the second term is β_t Σ_o γ_t(o,1) g_{t-1} / s_t), 0 where m_{t-1} = 0.
 /// Only the last fused multiply–add waits for `total`.
 #[inline(always)]
-fn backward_factor<L: Lanes>([ps, pw, beta, ps_next, b_next]: [L; 5], s: L, r: L, total: L) -> L {
+pub(crate) fn backward_factor<L: Lanes>(
+    [ps, pw, beta, ps_next, b_next]: [L; 5],
+    s: L,
+    r: L,
+    total: L,
+) -> L {
     let m = pw.mul_add(s, ps);
     let carried = ps_next.div(m).mul(b_next);
     beta.mul(r).mul_add(total, carried).where_positive(m)

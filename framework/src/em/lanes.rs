@@ -29,6 +29,8 @@ pub trait Lanes: Copy {
     fn min(self, o: Self) -> Self;
     /// The lanes of `self` where `m > 0`, +0 elsewhere.
     fn where_positive(self, m: Self) -> Self;
+    /// The lanes of `self` where `m > 0`, those of `other` elsewhere.
+    fn where_positive_or(self, m: Self, other: Self) -> Self;
     /// 2^j for lanes holding integers j in [−1022, 1023], from the exponent bits.
     fn pow2(self) -> Self;
 
@@ -54,7 +56,20 @@ pub trait Lanes: Copy {
     fn max_all(self) -> Self;
     /// Lane 0.
     fn first(self) -> f64;
+    /// The 4 × 4 transpose: lane j of vector i of the result is lane i of `rows[j]` (moves
+    /// data only, no rounding).
+    fn transpose(rows: [Self; 4]) -> [Self; 4];
+    /// Bit j set where lane j of `self` is greater than that of `o` (false for NaN).
+    fn mask_gt(self, o: Self) -> u32;
+    /// The binary exponent field of each lane minus the bias, ((bits >> 52) & 0x7ff) − 1023, as
+    /// an f64 (exact): e for a normal x ∈ [2^e, 2^(e+1)), −1023 for 0 and subnormal x.
+    fn exponent(self) -> Self;
 }
+
+/// The bits of 2^52: OR-ing an integer below 2^52 into its mantissa gives 2^52 + that integer.
+const TWO_52_BITS: u64 = 0x4330_0000_0000_0000;
+/// 2^52.
+const TWO_52: f64 = 4_503_599_627_370_496.0;
 
 /// The exponent bits of an f64.
 const EXPONENT_BITS: u64 = 0x7ff << 52;
@@ -116,6 +131,13 @@ impl Lanes for Portable {
     #[inline(always)]
     fn where_positive(self, m: Self) -> Self {
         zip4(self.0, m.0, |x, m| if m > 0.0 { x } else { 0.0 })
+    }
+    #[inline(always)]
+    fn where_positive_or(self, m: Self, other: Self) -> Self {
+        let (x, m, y) = (self.0, m.0, other.0);
+        Portable(std::array::from_fn(
+            |i| if m[i] > 0.0 { x[i] } else { y[i] },
+        ))
     }
     #[inline(always)]
     fn pow2(self) -> Self {
@@ -181,6 +203,22 @@ impl Lanes for Portable {
     fn first(self) -> f64 {
         self.0[0]
     }
+    #[inline(always)]
+    fn transpose(rows: [Self; 4]) -> [Self; 4] {
+        std::array::from_fn(|i| Portable(std::array::from_fn(|j| rows[j].0[i])))
+    }
+    #[inline(always)]
+    fn mask_gt(self, o: Self) -> u32 {
+        (0..4).fold(0, |m, j| m | (u32::from(self.0[j] > o.0[j]) << j))
+    }
+    #[inline(always)]
+    fn exponent(self) -> Self {
+        Portable(
+            self.0.map(|x| {
+                f64::from_bits(((x.to_bits() >> 52) & 0x7ff) | TWO_52_BITS) - TWO_52 - 1023.0
+            }),
+        )
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -188,7 +226,7 @@ pub use avx2::Avx2;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{EXPONENT_BITS, Lanes, ROUND, SCALE_BITS};
+    use super::{EXPONENT_BITS, Lanes, ROUND, SCALE_BITS, TWO_52, TWO_52_BITS};
     use std::arch::x86_64::*;
 
     /// Lane masks selecting the first 0, 1, 2, 3 or 4 lanes.
@@ -252,6 +290,13 @@ mod avx2 {
             unsafe {
                 let positive = _mm256_cmp_pd::<_CMP_GT_OQ>(m.0, _mm256_setzero_pd());
                 Avx2(_mm256_and_pd(positive, self.0))
+            }
+        }
+        #[inline(always)]
+        fn where_positive_or(self, m: Self, other: Self) -> Self {
+            unsafe {
+                let positive = _mm256_cmp_pd::<_CMP_GT_OQ>(m.0, _mm256_setzero_pd());
+                Avx2(_mm256_blendv_pd(other.0, self.0, positive))
             }
         }
         #[inline(always)]
@@ -341,6 +386,42 @@ mod avx2 {
         #[inline(always)]
         fn first(self) -> f64 {
             unsafe { _mm256_cvtsd_f64(self.0) }
+        }
+        #[inline(always)]
+        fn transpose([r0, r1, r2, r3]: [Self; 4]) -> [Self; 4] {
+            unsafe {
+                let t0 = _mm256_unpacklo_pd(r0.0, r1.0);
+                let t1 = _mm256_unpackhi_pd(r0.0, r1.0);
+                let t2 = _mm256_unpacklo_pd(r2.0, r3.0);
+                let t3 = _mm256_unpackhi_pd(r2.0, r3.0);
+                [
+                    Avx2(_mm256_permute2f128_pd::<0x20>(t0, t2)),
+                    Avx2(_mm256_permute2f128_pd::<0x20>(t1, t3)),
+                    Avx2(_mm256_permute2f128_pd::<0x31>(t0, t2)),
+                    Avx2(_mm256_permute2f128_pd::<0x31>(t1, t3)),
+                ]
+            }
+        }
+        #[inline(always)]
+        fn mask_gt(self, o: Self) -> u32 {
+            unsafe { _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0)) as u32 }
+        }
+        #[inline(always)]
+        fn exponent(self) -> Self {
+            unsafe {
+                let field = _mm256_and_si256(
+                    _mm256_srli_epi64::<52>(_mm256_castpd_si256(self.0)),
+                    _mm256_set1_epi64x(0x7ff),
+                );
+                let biased = _mm256_castsi256_pd(_mm256_or_si256(
+                    field,
+                    _mm256_set1_epi64x(TWO_52_BITS as i64),
+                ));
+                Avx2(_mm256_sub_pd(
+                    _mm256_sub_pd(biased, _mm256_set1_pd(TWO_52)),
+                    _mm256_set1_pd(1023.0),
+                ))
+            }
         }
     }
 }
@@ -465,11 +546,19 @@ mod tests {
                     x.max(y),
                     x.min(y),
                     y.where_positive(x),
+                    y.where_positive_or(x, z),
                     exp_neg(x.sub(y.mul(y))),
                     L::splat(-17.0).pow2(),
                     x.mul(x).exponent_scale(),
                     x.sum_all(),
                     x.max_all(),
+                    x.exponent(),
+                    x.mul(x).mul(x).mul(x).exponent(),
+                    L::transpose([x, y, z, x.add(y)])[0],
+                    L::transpose([x, y, z, x.add(y)])[1],
+                    L::transpose([x, y, z, x.add(y)])[2],
+                    L::transpose([x, y, z, x.add(y)])[3],
+                    L::splat(f64::from(x.mask_gt(y))),
                 ] {
                     let mut o = [0.0; 4];
                     v.store(&mut o);

@@ -2,6 +2,7 @@
 //! forward–backward recursion, the M-step weight and target table, initialisation, the loop with
 //! its observer hook, and the most likely option path.
 
+pub mod batch;
 pub mod engine;
 pub mod estep;
 mod fit;
@@ -15,6 +16,7 @@ pub mod viterbi;
 pub mod warning;
 
 pub use crate::tables::{OptionTables, TablesRef};
+pub use batch::{BatchWorkspace, forward_backward_batch};
 pub use engine::{
     EmObserver, EmOutcome, EmStart, Every, IterationReport, Silent, fit, run_em, run_em_prepared,
 };
