@@ -1,6 +1,6 @@
 //! The E-step over a batch: the structured forward–backward recursion of
-//! [`crate::em::forward_backward`] on up to four trajectories at once, one trajectory per lane
-//! (`docs/algorithms.md#e-step-batch`).
+//! [`forward_backward`](mod@crate::em::forward_backward) on up to four trajectories at once, one
+//! trajectory per lane (`docs/algorithms.md#e-step-batch`).
 //!
 //! With few options the per-trajectory kernel waits on its own recursion: each step's sums need
 //! the previous step's, and for K ≤ 4 one lane group is all the work of a step. Here lane j of
@@ -12,8 +12,9 @@
 //! operations that the per-trajectory kernel performs for that trajectory, in the same order:
 //! option o plays the part of lane o mod 4 of the per-trajectory kernel's lane group o / 4, its
 //! horizontal sums and maxima become sums and maxima over four accumulators in the same fixed
-//! order, and the step functions themselves ([`ForwardStep::group`], [`backward_factor`],
-//! [`posterior_group`], [`likelihood_terms`], [`exp_neg`]) are the per-trajectory kernel's. The
+//! order, and the step functions themselves (the forward group, the backward factor, the
+//! posterior of a group, the likelihood terms and the exponential) are the per-trajectory
+//! kernel's. The
 //! options that pad a partial lane group there add exact zeros, so they are simply left out here.
 //!
 //! **Unequal lengths.** The lanes run in lock step to the longest trajectory of the batch; a lane
