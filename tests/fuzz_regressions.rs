@@ -133,7 +133,7 @@ const REFUSED: [(&str, &str, &str); 15] = [
     (
         "demonstrations",
         "state-string-multibyte-describe-value-slice.json",
-        "numeric state row",
+        "trajectory 0, step 0: the states value must be a number",
     ),
     (
         "demonstrations",
@@ -143,7 +143,7 @@ const REFUSED: [(&str, &str, &str); 15] = [
     (
         "demonstrations",
         "final-state-multibyte-describe-value-slice.json",
-        "numeric final_state row",
+        "the final_state value must be a number",
     ),
     (
         "experiment_spec",

@@ -227,6 +227,37 @@ pub enum DataError {
         /// What was found.
         found: String,
     },
+    /// A state (or final state) in a demonstrations file that is not a row of numbers.
+    #[error(
+        "trajectory {trajectory}, step {step}: the {field} value must be {expected}; found {found}"
+    )]
+    NotARow {
+        /// Index of the trajectory.
+        trajectory: usize,
+        /// Index of the step (the trajectory's length for `final_state`).
+        step: usize,
+        /// `states` or `final_state`.
+        field: &'static str,
+        /// What the observation space needs, with an example.
+        expected: String,
+        /// What was found.
+        found: String,
+    },
+    /// A latent option label (a trajectory's `options`) outside the model's options `0..K`.
+    #[error(
+        "trajectory {trajectory}, step {step}: latent option {value} is outside 0..{options}: the model has {options} options, numbered 0 to {}; fix the label, or remove the trajectory's \"options\" and \"terminations\" (the recorded latent path, which fitting does not need)",
+        .options.saturating_sub(1)
+    )]
+    LatentOutOfRange {
+        /// Index of the trajectory.
+        trajectory: usize,
+        /// Index of the step.
+        step: usize,
+        /// The label found.
+        value: usize,
+        /// The model's number of options K.
+        options: usize,
+    },
     /// A discrete action or state outside `0..n`.
     #[error(
         "trajectory {trajectory}, step {step}: {field} value {value} is outside Discrete({n}); it must be an integer in 0..{n}"

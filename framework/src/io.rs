@@ -1,5 +1,7 @@
 //! Files and JSON documents: atomic writes that never replace a file unless asked to, reading
-//! text, and the one mapping of a typed JSON read's error to the field it names.
+//! text (without a UTF-8 byte-order mark), parsing JSON text with errors that say what to write
+//! instead of a `NaN` or `Infinity`, and the one mapping of a typed JSON read's error to the field
+//! it names.
 
 use std::fs;
 use std::io::Write;
@@ -64,9 +66,68 @@ pub fn write_atomic(path: &Path, bytes: &[u8], overwrite: Overwrite) -> Result<(
     }
 }
 
-/// Reads a whole text file, naming the file in the error.
+/// Reads a whole text file, naming the file in the error. A UTF-8 byte-order mark at the start
+/// (which some Windows editors write) is dropped, so that every file format reads the same with or
+/// without one.
 pub fn read_text(path: &Path) -> Result<String> {
-    fs::read_to_string(path).map_err(|e| Error::io(path, e))
+    let mut text = fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mark = text.len() - without_bom(&text).len();
+    text.drain(..mark);
+    Ok(text)
+}
+
+/// `text` without a leading UTF-8 byte-order mark (U+FEFF), the one place one is dropped: JSON
+/// does not allow it, and serde_json would refuse it as `expected value at line 1 column 1`.
+pub fn without_bom(text: &str) -> &str {
+    text.strip_prefix('\u{feff}').unwrap_or(text)
+}
+
+/// Parses JSON `text` (a leading byte-order mark dropped) into `T`; `place` names the source in
+/// errors, which give the line and column. See [`json_error`] for a `NaN` or `Infinity`.
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str, place: &str) -> Result<T> {
+    let text = without_bom(text);
+    serde_json::from_str(text).map_err(|e| json_error(place, text, &e))
+}
+
+/// A serde_json error on `text`, placed in `place` ([`Error::json`]), except that a syntax error
+/// at a bare `NaN`, `Infinity` or `-Infinity` (which Python's `json.dump` writes, but JSON does
+/// not have) says so and what to write instead, at the token's line and column.
+pub fn json_error(place: &str, text: &str, err: &serde_json::Error) -> Error {
+    if err.classify() == serde_json::error::Category::Syntax
+        && let Some((token, column)) = non_finite_token(text, err.line(), err.column())
+    {
+        return Error::Json {
+            place: place.into(),
+            line: err.line(),
+            column,
+            message: format!(
+                "`{token}` is not a number in JSON (JSON has no NaN or Infinity, and every \
+                 number must be finite); for a missing value, remove the step or the field; for \
+                 an unbounded side of a space, write null (Python's json.dump writes NaN unless \
+                 given allow_nan=False)"
+            ),
+        };
+    }
+    Error::json(place, err)
+}
+
+/// The word at 1-based `line` and byte `column` of `text` (letters with a leading sign), and the
+/// column where it starts, when it is a spelling of NaN or an infinity.
+fn non_finite_token(text: &str, line: usize, column: usize) -> Option<(String, usize)> {
+    let row = text.split('\n').nth(line.checked_sub(1)?)?.as_bytes();
+    let at = column.saturating_sub(1).min(row.len());
+    let in_word = |b: u8| b.is_ascii_alphabetic() || b == b'+' || b == b'-';
+    let start = row[..at]
+        .iter()
+        .rposition(|b| !in_word(*b))
+        .map_or(0, |i| i + 1);
+    let end = row[at..]
+        .iter()
+        .position(|b| !in_word(*b))
+        .map_or(row.len(), |i| at + i);
+    let word = std::str::from_utf8(&row[start..end]).ok()?;
+    let bare = word.trim_start_matches(['+', '-']).to_ascii_lowercase();
+    matches!(bare.as_str(), "nan" | "infinity" | "inf").then(|| (word.to_string(), start + 1))
 }
 
 #[cfg(test)]
@@ -92,6 +153,52 @@ mod tests {
             .collect();
         assert!(leftovers.is_empty());
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_dropped() {
+        let dir = std::env::temp_dir().join(format!("optinf-io-bom-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bom.json");
+        fs::write(&p, "\u{feff}{\"a\": 1}").unwrap();
+        assert_eq!(read_text(&p).unwrap(), "{\"a\": 1}");
+        fs::remove_dir_all(&dir).unwrap();
+        let v: serde_json::Value = parse_json("\u{feff}[1]", "x.json").unwrap();
+        assert_eq!(v, serde_json::json!([1]));
+        // Only a leading mark: one inside the text is still an error.
+        assert!(parse_json::<serde_json::Value>("[1,\u{feff}2]", "x.json").is_err());
+    }
+
+    fn non_finite_message(text: &str) -> Option<(usize, usize, String)> {
+        match parse_json::<serde_json::Value>(text, "x.json").unwrap_err() {
+            Error::Json {
+                line,
+                column,
+                message,
+                ..
+            } => message
+                .contains("has no NaN or Infinity")
+                .then_some((line, column, message)),
+            other => panic!("{other}"),
+        }
+    }
+
+    #[test]
+    fn nan_and_infinity_tokens_are_named() {
+        for (text, line, column, token) in [
+            ("[NaN]", 1, 2, "`NaN`"),
+            ("{\"a\": Infinity}", 1, 7, "`Infinity`"),
+            ("[1, -Infinity]", 1, 5, "`-Infinity`"),
+            ("{\"a\":\n  [1,\n   nan]}", 3, 4, "`nan`"),
+            ("[1, 2, inf", 1, 8, "`inf`"),
+        ] {
+            let (l, c, m) = non_finite_message(text).unwrap_or_else(|| panic!("{text}"));
+            assert_eq!((l, c), (line, column), "{text}: {m}");
+            assert!(m.contains(token) && m.contains("remove the step"), "{m}");
+        }
+        for text in ["[nope]", "[1,]", "[1 2]", "{\"a\": -x}"] {
+            assert!(non_finite_message(text).is_none(), "{text}");
+        }
     }
 }
 

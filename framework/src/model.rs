@@ -284,7 +284,7 @@ impl OptionModel {
 
     /// Parses a spec (or a saved model) from JSON text; `place` names the source in errors.
     pub fn parse_spec(text: &str, place: &str) -> Result<ModelSpec> {
-        let value: Value = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+        let value: Value = crate::io::parse_json(text, place)?;
         OptionModel::spec_from_value(value, place)
     }
 

@@ -210,6 +210,7 @@ enum RawSpace {
     Discrete {
         /// The number of values, a whole number ≥ 1.
         #[schemars(range(min = 1))]
+        #[serde(deserialize_with = "number_of_values")]
         n: usize,
     },
     /// A box of real vectors; `null` for an unbounded side.
@@ -219,6 +220,50 @@ enum RawSpace {
         /// Upper bounds per dimension (`null`: unbounded).
         high: Vec<Option<f64>>,
     },
+}
+
+/// What a discrete space's `n` must be, in the message for any other value.
+const N_RULE: &str =
+    "field `n` (the number of values of a discrete space) must be a whole number ≥ 1";
+
+/// Reads a discrete space's `n`, refusing a negative, fractional or zero value with a message that
+/// names the field and the rule (serde's own would be `expected usize`).
+fn number_of_values<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<usize, D::Error> {
+    struct Visitor;
+    impl serde::de::Visitor<'_> for Visitor {
+        type Value = usize;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(
+                "field `n` to be a whole number ≥ 1 (the number of values of a discrete space)",
+            )
+        }
+
+        fn visit_u64<E: serde::de::Error>(self, v: u64) -> Result<usize, E> {
+            match usize::try_from(v) {
+                Ok(n) if n >= 1 => Ok(n),
+                _ => Err(E::custom(format!("invalid space: {N_RULE}; it is {v}"))),
+            }
+        }
+
+        fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<usize, E> {
+            match u64::try_from(v) {
+                Ok(v) => self.visit_u64(v),
+                Err(_) => Err(E::custom(format!("invalid space: {N_RULE}; it is {v}"))),
+            }
+        }
+
+        fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<usize, E> {
+            Err(E::custom(format!("invalid space: {N_RULE}; it is {v}")))
+        }
+
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<usize, E> {
+            Err(E::custom(format!(
+                "invalid space: {N_RULE}; it is the string {v:?}"
+            )))
+        }
+    }
+    deserializer.deserialize_any(Visitor)
 }
 
 impl TryFrom<RawSpace> for Space {
@@ -307,6 +352,17 @@ mod tests {
             serde_json::from_str::<Space>(r#"{"type":"box","low":[1],"high":[0]}"#).unwrap_err();
         assert!(err.to_string().contains("do not form an interval"), "{err}");
         assert!(serde_json::from_str::<Space>(r#"{"type":"discrete","n":0}"#).is_err());
+        for n in ["-4", "0", "2.5", "\"4\""] {
+            let err = serde_json::from_str::<Space>(&format!(r#"{{"type":"discrete","n":{n}}}"#))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("field `n`") && err.contains("a whole number ≥ 1"),
+                "{n}: {err}"
+            );
+        }
+        let s: Space = serde_json::from_str(r#"{"type":"discrete","n":4}"#).unwrap();
+        assert_eq!(s, Space::discrete(4));
         assert!(serde_json::from_str::<Space>(r#"{"type":"ring","n":3}"#).is_err());
     }
 

@@ -118,7 +118,7 @@ pub fn read_spec(path: &Path, quick: bool) -> Result<(ExperimentSpec, Value)> {
 /// Parses and validates an experiment spec from JSON text, applying the quick patch if asked;
 /// `place` names the source in errors. Gives the spec and its JSON value (after the patch).
 pub fn parse_spec_str(text: &str, place: &str, quick: bool) -> Result<(ExperimentSpec, Value)> {
-    let value: Value = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+    let value: Value = optinf_framework::io::parse_json(text, place)?;
     parse_spec_value(value, place, quick)
 }
 
@@ -198,7 +198,7 @@ impl Experiment {
         let path = path.as_ref();
         let text = read_text(path)?;
         let place = path.display().to_string();
-        let value: Value = serde_json::from_str(&text).map_err(|e| Error::json(&place, &e))?;
+        let value: Value = optinf_framework::io::parse_json(&text, &place)?;
         Ok(Experiment {
             value,
             place,

@@ -8,7 +8,7 @@ use serde_json::Value;
 
 use super::{Actions, Latent, Trajectory};
 use crate::error::{DataError, Error, Result};
-use crate::io::{Overwrite, read_text, write_atomic};
+use crate::io::{Overwrite, parse_json, read_text, write_atomic};
 use crate::space::Space;
 
 /// A validated set of trajectories with their spaces.
@@ -57,6 +57,23 @@ fn value_row(v: &Value) -> Option<Vec<f64>> {
         Value::Number(n) => n.as_f64().map(|x| vec![x]),
         Value::Array(a) => a.iter().map(Value::as_f64).collect(),
         _ => None,
+    }
+}
+
+/// What a state of `space` is written as, with an example: the `expected` of
+/// [`DataError::NotARow`].
+fn row_example(space: &Space) -> String {
+    match space {
+        Space::Discrete { .. } => "a whole number, such as 0 or [0]".into(),
+        Space::Box { low, .. } if low.len() == 1 => "a number, such as 0.5 or [0.5]".into(),
+        Space::Box { low, .. } => {
+            let d = low.len();
+            let example = match d {
+                2 | 3 => vec!["0.5"; d].join(", "),
+                _ => "0.5, 0.5, …".into(),
+            };
+            format!("a row of {d} numbers, such as [{example}]")
+        }
     }
 }
 
@@ -126,6 +143,23 @@ impl Dataset {
         self.trajectories.iter().map(Trajectory::len).sum()
     }
 
+    /// Checks the latent option labels (the `options` of trajectories that record them) against a
+    /// model of `options` options: each must be in `0..options`.
+    pub fn check_latent_options(&self, options: usize) -> Result<(), DataError> {
+        for (trajectory, t) in self.trajectories.iter().enumerate() {
+            let labels = t.latent().map_or(&[][..], |l| &l.options);
+            if let Some((step, &value)) = labels.iter().enumerate().find(|(_, o)| **o >= options) {
+                return Err(DataError::LatentOutOfRange {
+                    trajectory,
+                    step,
+                    value,
+                    options,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Reads a demonstrations file.
     pub fn read(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
@@ -143,7 +177,7 @@ impl Dataset {
     }
 
     fn parse_json(text: &str, place: &str) -> Result<Self> {
-        let raw: RawDataset = serde_json::from_str(text).map_err(|e| Error::json(place, &e))?;
+        let raw: RawDataset = parse_json(text, place)?;
         Dataset::from_raw(raw, place)
     }
 
@@ -181,10 +215,11 @@ impl Dataset {
             }
             let mut states = DMatrix::zeros(t_len, d);
             for (t, v) in rt.states.iter().enumerate() {
-                let row = value_row(v).ok_or_else(|| DataError::ActionKind {
+                let row = value_row(v).ok_or_else(|| DataError::NotARow {
                     trajectory: i,
                     step: t,
-                    expected: "numeric state row",
+                    field: "states",
+                    expected: row_example(&obs),
                     found: describe_value(v),
                 })?;
                 obs.check_row(&row)
@@ -248,10 +283,11 @@ impl Dataset {
                 latent: None,
             };
             if let Some(f) = rt.final_state {
-                let row = value_row(&f).ok_or_else(|| DataError::ActionKind {
+                let row = value_row(&f).ok_or_else(|| DataError::NotARow {
                     trajectory: i,
                     step: t_len,
-                    expected: "numeric final_state row",
+                    field: "final_state",
+                    expected: row_example(&obs),
                     found: describe_value(&f),
                 })?;
                 traj.final_state = Some(row);
@@ -437,6 +473,67 @@ mod tests {
             r#"{HEAD}[{{"states":[[0,0]],"actions":[0],"extra":1}}]}}"#
         ));
         assert!(e.contains("unknown field `extra`"), "{e}");
+    }
+
+    #[test]
+    fn a_state_that_is_not_numbers_names_trajectory_step_and_form() {
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0],"up"],"actions":[0,1]}}]}}"#
+        ));
+        assert_eq!(
+            e,
+            "demo.json: trajectory 0, step 1: the states value must be a row of 2 numbers, \
+             such as [0.5, 0.5]; found \"up\""
+        );
+        let e = parse_err(&format!(
+            r#"{HEAD}[{{"states":[[0,0]],"actions":[0],"final_state":{{"x":1}}}}]}}"#
+        ));
+        assert!(
+            e.contains("trajectory 0, step 1: the final_state value must be a row of 2 numbers"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn latent_options_are_checked_against_the_number_of_options() {
+        let text = format!(
+            r#"{HEAD}[{{"states":[[0,0],[0,0]],"actions":[0,1]}},{{"states":[[0,0],[0,0],[0,0]],"actions":[0,1,0],"options":[1,2,0],"terminations":[true,true,false]}}]}}"#
+        );
+        let d = Dataset::from_json_str(&text, "demo.json").unwrap();
+        assert_eq!(d.check_latent_options(3), Ok(()));
+        assert_eq!(
+            d.check_latent_options(2),
+            Err(DataError::LatentOutOfRange {
+                trajectory: 1,
+                step: 1,
+                value: 2,
+                options: 2
+            })
+        );
+        let e = d.check_latent_options(2).unwrap_err().to_string();
+        assert!(
+            e.contains("outside 0..2") && e.contains("numbered 0 to 1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_file_with_a_byte_order_mark_reads_the_same() {
+        let d = small();
+        let text = d.to_json_string();
+        let dir = std::env::temp_dir().join(format!("optinf-bom-data-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (plain, marked) = (dir.join("plain.json"), dir.join("marked.json"));
+        std::fs::write(&plain, &text).unwrap();
+        std::fs::write(&marked, format!("\u{feff}{text}")).unwrap();
+        assert_eq!(
+            Dataset::read(&marked).unwrap(),
+            Dataset::read(&plain).unwrap()
+        );
+        assert_eq!(Dataset::read(&marked).unwrap(), d);
+        std::fs::remove_dir_all(&dir).unwrap();
+        let from_text = Dataset::from_json_str(&format!("\u{feff}{text}"), "text").unwrap();
+        assert_eq!(from_text, d);
     }
 
     #[test]

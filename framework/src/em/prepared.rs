@@ -17,7 +17,8 @@ pub struct PreparedData {
 }
 
 impl PreparedData {
-    /// Evaluates the model's feature graph on every trajectory of `data`.
+    /// Evaluates the model's feature graph on every trajectory of `data`, after checking that the
+    /// data fit the model: its spaces, and any recorded latent options in `0..K`.
     pub fn new(model: &OptionModel, data: &Dataset) -> Result<Self> {
         if data.observation_space() != model.observation_space() {
             return Err(crate::error::DataError::SpaceMismatch {
@@ -39,6 +40,7 @@ impl PreparedData {
             }
             .into());
         }
+        data.check_latent_options(model.options())?;
         let d = data.observation_space().dim();
         let total = data.total_steps();
         let mut states = DMatrix::zeros(total, d);
