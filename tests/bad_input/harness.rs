@@ -173,7 +173,7 @@ pub fn lib(name: &str) -> PathBuf {
     plugin_libs::library("the plugin fixtures", PLUGIN_FIXTURES, name)
 }
 
-fn examples() -> PathBuf {
+pub fn examples() -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).join("examples")
 }
 

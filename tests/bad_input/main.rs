@@ -19,6 +19,8 @@
 //! several use in `library.rs`, and the case structs, the loops that run them and the fixtures in
 //! `harness.rs`.
 //!
+//! Input that looks bad but is read as meant (a byte-order mark) is checked in `accepted.rs`.
+//!
 //! [`Error`]: optinf_framework::error::Error
 
 #![allow(clippy::unwrap_used)]
@@ -26,6 +28,7 @@
 #[path = "../common/plugin_libs.rs"]
 mod plugin_libs;
 
+mod accepted;
 mod command_line;
 mod harness;
 mod library;
@@ -38,4 +41,9 @@ fn library_bad_input_catalogue() {
 #[test]
 fn command_line_bad_input_catalogue() {
     harness::check_command_line(&command_line::cases());
+}
+
+#[test]
+fn a_byte_order_mark_is_accepted() {
+    accepted::a_byte_order_mark_changes_nothing();
 }

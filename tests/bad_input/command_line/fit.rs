@@ -23,6 +23,19 @@ const FIT_DATA: &[&str] = &[
     "model.json",
 ];
 
+/// [`FIT_DATA`] with `--quiet`, for a case that fails after the fit has begun (so that the
+/// error is the only line on stderr).
+const FIT_DATA_QUIET: &[&str] = &[
+    "fit",
+    "--quiet",
+    "--spec",
+    "{ex}/tabular-spec.json",
+    "--data",
+    "demos.json",
+    "--out",
+    "model.json",
+];
+
 pub fn cases() -> Vec<CliCase> {
     vec![
         // --- optinf fit: the spec ---
@@ -31,6 +44,18 @@ pub fn cases() -> Vec<CliCase> {
             files: &[("spec.json", r#"{"options": 2,"#)],
             args: FIT,
             contains: &["spec.json", "line 1"],
+        },
+        CliCase {
+            name: "fit: Infinity in the spec",
+            files: &[(
+                "spec.json",
+                "{\"options\": 2,\n \"activation\": {\"type\": \"tabular\"},\n \"termination\": {\"type\": \"tabular\", \"init_prob\": Infinity},\n \"sub_policy\": {\"type\": \"categorical\"}}",
+            )],
+            args: FIT,
+            contains: &[
+                "spec.json: line 3, column 50: `Infinity` is not a number in JSON",
+                "must be finite",
+            ],
         },
         CliCase {
             name: "fit: unknown kind",
@@ -162,7 +187,71 @@ pub fn cases() -> Vec<CliCase> {
                 r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"discrete","n":2},"action_space":{"type":"discrete","n":3},"trajectories":[{"states":[[NaN]],"actions":[0]}]}"#,
             )],
             args: FIT_DATA,
-            contains: &["demos.json", "line 1, column"],
+            contains: &[
+                "demos.json: line 1, column 162: `NaN` is not a number in JSON",
+                "remove the step or the field",
+            ],
+        },
+        CliCase {
+            name: "fit: a negative n in the data's space",
+            files: &[(
+                "demos.json",
+                r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"discrete","n":-4},"action_space":{"type":"discrete","n":3},"trajectories":[{"states":[[0]],"actions":[0]}]}"#,
+            )],
+            args: FIT_DATA,
+            contains: &[
+                "demos.json: line 1",
+                "invalid space: field `n`",
+                "must be a whole number ≥ 1; it is -4",
+            ],
+        },
+        CliCase {
+            name: "fit: a state that is not numbers",
+            files: &[(
+                "demos.json",
+                r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"discrete","n":2},"action_space":{"type":"discrete","n":3},"trajectories":[{"states":[[0],"one"],"actions":[0,1]}]}"#,
+            )],
+            args: FIT_DATA,
+            contains: &[
+                "demos.json: trajectory 0, step 1: the states value must be a whole number, such as 0 or [0]; found \"one\"",
+            ],
+        },
+        CliCase {
+            name: "fit: latent option outside the model's options",
+            files: &[(
+                "demos.json",
+                r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"discrete","n":2},"action_space":{"type":"discrete","n":3},"trajectories":[{"states":[[0],[1]],"actions":[0,1],"options":[0,5],"terminations":[true,true]}]}"#,
+            )],
+            args: FIT_DATA_QUIET,
+            contains: &[
+                "demos.json: trajectory 0, step 1: latent option 5 is outside 0..2",
+                "numbered 0 to 1",
+                "\"options\" and \"terminations\"",
+            ],
+        },
+        CliCase {
+            name: "fit: byte-order marks are read past (the error is the data's latent option)",
+            files: &[
+                (
+                    "spec.json",
+                    "\u{feff}{\"options\": 3, \"activation\": {\"type\": \"tabular\"}, \"termination\": {\"type\": \"tabular\"}, \"sub_policy\": {\"type\": \"categorical\"}}",
+                ),
+                (
+                    "demos.json",
+                    "\u{feff}{\"format\":\"optinf-demonstrations\",\"version\":1,\"observation_space\":{\"type\":\"discrete\",\"n\":2},\"action_space\":{\"type\":\"discrete\",\"n\":3},\"trajectories\":[{\"states\":[[0],[1]],\"actions\":[0,1],\"options\":[2,3],\"terminations\":[true,true]}]}",
+                ),
+            ],
+            args: &[
+                "fit",
+                "--quiet",
+                "--spec",
+                "spec.json",
+                "--data",
+                "demos.json",
+                "--out",
+                "model.json",
+            ],
+            contains: &["demos.json: trajectory 0, step 1: latent option 3 is outside 0..3"],
         },
         CliCase {
             name: "fit: empty data set",

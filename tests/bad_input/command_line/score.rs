@@ -86,6 +86,24 @@ pub fn cases() -> Vec<CliCase> {
             ],
         },
         CliCase {
+            name: "score: latent option outside the model's options",
+            files: &[
+                (
+                    "model.json",
+                    r#"{"format": "optinf-model", "version": 1, "options": 2, "observation_space": {"type": "discrete", "n": 2}, "action_space": {"type": "discrete", "n": 3}, "activation": {"type": "tabular"}, "termination": {"type": "tabular"}, "sub_policy": {"type": "categorical"}, "init": {"type": "none"}}"#,
+                ),
+                (
+                    "demos.json",
+                    r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"discrete","n":2},"action_space":{"type":"discrete","n":3},"trajectories":[{"states":[[0],[1],[0]],"actions":[0,1,2],"options":[1,1,2],"terminations":[true,false,true]}]}"#,
+                ),
+            ],
+            args: &["score", "--model", "model.json", "--data", "demos.json"],
+            contains: &[
+                "demos.json: trajectory 0, step 2: latent option 2 is outside 0..2",
+                "numbered 0 to 1",
+            ],
+        },
+        CliCase {
             name: "score: --posteriors exists",
             files: &[("post.json", "{}")],
             args: &[

@@ -25,7 +25,34 @@ pub fn cases() -> Vec<LibCase> {
             name: "demonstrations: NaN is not JSON",
             run: || demos_b(r#"[{"states": [[0, NaN]], "actions": [0]}]"#),
             expect: |e| matches!(e, Error::Json { line: 1, .. }),
-            contains: &["demos.json", "column"],
+            contains: &[
+                "demos.json",
+                "column",
+                "`NaN` is not a number in JSON (JSON has no NaN or Infinity",
+                "remove the step",
+            ],
+        },
+        LibCase {
+            name: "demonstrations: -Infinity on a later line",
+            run: || {
+                demos_b(
+                    "[{\"states\": [[0, 0]],\n  \"actions\": [0],\n  \"rewards\": [-Infinity]}]",
+                )
+            },
+            expect: |e| {
+                matches!(
+                    e,
+                    Error::Json {
+                        line: 3,
+                        column: 15,
+                        ..
+                    }
+                )
+            },
+            contains: &[
+                "demos.json: line 3, column 15: `-Infinity` is not a number in JSON",
+                "must be finite",
+            ],
         },
         LibCase {
             name: "demonstrations: a number too large for a float",
@@ -78,7 +105,25 @@ pub fn cases() -> Vec<LibCase> {
                 )
             },
             expect: |e| matches!(e, Error::Json { line: 1, .. }),
-            contains: &["demos.json", "invalid space: Discrete(0)", "at least 1"],
+            contains: &[
+                "demos.json",
+                "invalid space: field `n`",
+                "must be a whole number ≥ 1; it is 0",
+            ],
+        },
+        LibCase {
+            name: "space: Discrete with a negative n",
+            run: || {
+                demos(
+                    r#"{"format":"optinf-demonstrations","version":1,"observation_space":{"type":"discrete","n":2},"action_space":{"type":"discrete","n":-4},"trajectories":[]}"#,
+                )
+            },
+            expect: |e| matches!(e, Error::Json { line: 1, .. }),
+            contains: &[
+                "demos.json",
+                "invalid space: field `n` (the number of values of a discrete space)",
+                "must be a whole number ≥ 1; it is -4",
+            ],
         },
         LibCase {
             name: "space: Box with low above high",
@@ -226,6 +271,32 @@ pub fn cases() -> Vec<LibCase> {
             contains: &["demos.json", "expected a discrete"],
         },
         LibCase {
+            name: "data: a state that is not numbers",
+            run: || demos_b(r#"[{"states": [[0, 0], "left"], "actions": [0, 0]}]"#),
+            expect: |e| {
+                matches!(
+                    e,
+                    Error::Data(DataError::NotARow {
+                        trajectory: 0,
+                        step: 1,
+                        field: "states",
+                        ..
+                    })
+                )
+            },
+            contains: &[
+                "demos.json: trajectory 0, step 1: the states value must be a row of 2 numbers, such as [0.5, 0.5]; found \"left\"",
+            ],
+        },
+        LibCase {
+            name: "data: a discrete state that is not a number",
+            run: || demos_d(r#"[{"states": [[0], [1], null], "actions": [0, 0, 0]}]"#),
+            expect: |e| matches!(e, Error::Data(DataError::NotARow { step: 2, .. })),
+            contains: &[
+                "demos.json: trajectory 0, step 2: the states value must be a whole number, such as 0 or [0]; found null",
+            ],
+        },
+        LibCase {
             name: "data: state row of the wrong width",
             run: || demos_b(r#"[{"states": [[0, 0], [1]], "actions": [0, 0]}]"#),
             expect: |e| {
@@ -280,6 +351,46 @@ pub fn cases() -> Vec<LibCase> {
             run: || demos_d(r#"[{"states": [[0]], "actions": [0], "options": [0]}]"#),
             expect: |e| matches!(e, Error::Json { .. }),
             contains: &["demos.json", "trajectory 0", "give both or neither"],
+        },
+        LibCase {
+            name: "data: latent option outside the model's options (fit)",
+            run: || {
+                let data = Dataset::from_json_str(
+                    &format!(
+                        "{HEAD_D}{}}}",
+                        r#"[{"states": [[0], [1]], "actions": [0, 1]}, {"states": [[0], [1], [1]], "actions": [0, 2, 1], "options": [1, 0, 2], "terminations": [true, true, false]}]"#
+                    ),
+                    "demos.json",
+                )?;
+                let spec = parse(&base())?;
+                let mut model = OptionModel::for_data(&spec, &registry(), &data)?;
+                fit(
+                    &mut model,
+                    &data,
+                    None,
+                    &InitSpec::Perturb { scale: 0.5 },
+                    1,
+                    &EmSpec::default(),
+                    &mut Silent,
+                )
+                .map(|_| ())
+            },
+            expect: |e| {
+                matches!(
+                    e,
+                    Error::Data(DataError::LatentOutOfRange {
+                        trajectory: 1,
+                        step: 2,
+                        value: 2,
+                        options: 2
+                    })
+                )
+            },
+            contains: &[
+                "trajectory 1, step 2: latent option 2 is outside 0..2",
+                "the model has 2 options, numbered 0 to 1",
+                "remove the trajectory's \"options\" and \"terminations\"",
+            ],
         },
         LibCase {
             name: "data: unknown trajectory field",

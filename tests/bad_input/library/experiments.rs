@@ -12,6 +12,21 @@ use crate::harness::{LibCase, Res, scratch};
 pub fn cases() -> Vec<LibCase> {
     vec![
         LibCase {
+            name: "experiment: NaN is not JSON",
+            run: || {
+                let text = imitation()
+                    .to_string()
+                    .replace("\"rollouts\":1", "\"rollouts\":NaN");
+                let p = file("exp-nan.json", &text);
+                optinf::experiment::read_spec(&p, false).map(|_| ())
+            },
+            expect: |e| matches!(e, Error::Json { line: 1, .. }),
+            contains: &[
+                "exp-nan.json: line 1, column",
+                "`NaN` is not a number in JSON",
+            ],
+        },
+        LibCase {
             name: "experiment: unknown field",
             run: || {
                 let mut s = imitation();

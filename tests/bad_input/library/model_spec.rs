@@ -18,6 +18,46 @@ pub fn cases() -> Vec<LibCase> {
             expect: |e| matches!(e, Error::Json { line: 1, .. }),
             contains: &["spec.json", "line 1"],
         },
+        LibCase {
+            name: "spec: Infinity is not JSON",
+            run: || {
+                OptionModel::parse_spec(
+                    r#"{"options": 2, "em": {"tolerance": Infinity}}"#,
+                    "spec.json",
+                )
+                .map(|_| ())
+            },
+            expect: |e| {
+                matches!(
+                    e,
+                    Error::Json {
+                        line: 1,
+                        column: 36,
+                        ..
+                    }
+                )
+            },
+            contains: &[
+                "spec.json: line 1, column 36: `Infinity` is not a number in JSON",
+                "must be finite",
+            ],
+        },
+        LibCase {
+            name: "spec: a discrete space with a negative n",
+            run: || {
+                let s = with(
+                    base(),
+                    "/observation_space",
+                    json!({"type": "discrete", "n": -4}),
+                );
+                parse(&s).map(|_| ())
+            },
+            expect: |e| matches!(e, Error::Json { .. }),
+            contains: &[
+                "spec.json: field `observation_space`: invalid space: field `n`",
+                "must be a whole number ≥ 1; it is -4",
+            ],
+        },
         // --- unknown kinds ---
         LibCase {
             name: "spec: unknown component kind",
