@@ -194,7 +194,10 @@ impl RawModel {
                     .map_err(|_| Error::input("fit", "the model was poisoned by a failed call"))?;
                 let seed = seed.unwrap_or(model.seed());
                 let (init, em) = (model.init_spec().clone(), model.em_spec().clone());
+                // EM itself does not look at the stop request: the observer does, after
+                // every iteration (a Ctrl-C seen by the waiting thread sets it).
                 let mut observer = |r: &IterationReport| -> Result<(), Error> {
+                    optinf_framework::interrupt::check(|| format!("EM iteration {}", r.iteration))?;
                     if let Some(cb) = &callback {
                         let text = serde_json::to_string(r).unwrap_or_default();
                         Python::attach(|py| cb.call1(py, (text,)).map(|_| ()))
