@@ -112,7 +112,7 @@ impl RawEnv {
 
 /// One Python environment shared by the RL loop's episodes. The loop runs episodes in
 /// parallel, each on an environment of its own; a Python environment is one object, so an
-/// episode takes it ([`Gate::take`]) for its whole length and gives it back when its
+/// episode takes it (`Gate::take`) for its whole length and gives it back when its
 /// environment is dropped. Every episode resets from its own random stream, so the samples do
 /// not depend on which episode ran first.
 pub struct Gate {

@@ -164,3 +164,17 @@ pub fn interruptible<T: Send>(py: Python<'_>, work: impl FnOnce() -> T + Send) -
         }
     })
 }
+
+/// Panics with `message`, on the calling thread or (with `in_thread`) on the worker thread of a
+/// long call: for the tests that check that a panic reaches Python as `optinf.Error`.
+#[pyfunction]
+#[pyo3(name = "_panic_for_tests")]
+pub fn panic_for_tests(py: Python<'_>, message: &str, in_thread: bool) -> PyResult<()> {
+    guard(|| {
+        if in_thread {
+            interruptible(py, || panic!("{message}"))
+        } else {
+            panic!("{message}")
+        }
+    })
+}

@@ -8,7 +8,7 @@
 //! * [`errors`]: the exception hierarchy, the panic guard, long calls without the GIL;
 //! * [`data`]: data sets from numpy arrays and files;
 //! * [`model`]: option models, their fit, scores and policies;
-//! * [`env`]: environments both ways (optinf's to Python, Python's to the RL loop);
+//! * [`env`](mod@env): environments both ways (optinf's to Python, Python's to the RL loop);
 //! * [`rl`]: the RL loop; [`run`]: experiments, kinds and plugins.
 
 pub mod data;
@@ -38,6 +38,7 @@ fn _optinf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add_function(wrap_pyfunction!(run::list_kinds, m)?)?;
     m.add_function(wrap_pyfunction!(run::load_plugin, m)?)?;
+    m.add_function(wrap_pyfunction!(errors::panic_for_tests, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -107,3 +107,32 @@ def test_callback_exception_stops_the_fit(demos, pendulum_model_spec):
     with pytest.raises(RuntimeError, match="stop here"):
         model.fit(demos, callback=callback)
     assert seen == [0, 1, 2]
+
+
+@pytest.mark.parametrize("in_thread", [False, True])
+def test_a_rust_panic_is_an_optinf_error_not_a_crash(in_thread):
+    from optinf import _optinf
+
+    with pytest.raises(optinf.Error, match=r"^internal error \(a bug, please report it\): broken on purpose$"):
+        _optinf._panic_for_tests("broken on purpose", in_thread)
+
+
+def test_run_with_a_bad_spec_is_a_spec_error(tmp_path):
+    (tmp_path / "exp.json").write_text(json.dumps({"name": "x", "kind": "imitation"}))
+    with pytest.raises(optinf.SpecError, match=r"exp.json"):
+        optinf.run(tmp_path / "exp.json", out=tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+def test_fit_warnings_are_python_warnings():
+    discrete = {"type": "discrete", "n": 3}
+    data = optinf.Dataset.from_arrays(
+        [np.array([0]), np.array([1])], [np.array([1]), np.array([0])],
+        observation_space=discrete, action_space={"type": "discrete", "n": 2},
+    )
+    spec = {"options": 2, "activation": {"type": "tabular"}, "termination": {"type": "tabular"},
+            "sub_policy": {"type": "categorical"}, "init": {"type": "perturb", "scale": 0.5}}
+    model = optinf.OptionModel.from_spec(spec, data)
+    with pytest.warns(optinf.FitWarning, match=r"^none of the 2 trajectories has a second step"):
+        report = model.fit(data)
+    assert report.warnings == report.summary["warnings"] and len(report.warnings) == 1
