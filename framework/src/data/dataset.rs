@@ -143,6 +143,20 @@ impl Dataset {
         self.trajectories.iter().map(Trajectory::len).sum()
     }
 
+    /// The data set without the trajectories' latent option paths: what a model of any number
+    /// of options may be fitted to when the labels came from a model of more.
+    pub fn without_latent(&self) -> Dataset {
+        Dataset {
+            observation_space: self.observation_space.clone(),
+            action_space: self.action_space.clone(),
+            trajectories: self
+                .trajectories
+                .iter()
+                .map(|t| t.clone().without_latent())
+                .collect(),
+        }
+    }
+
     /// Checks the latent option labels (the `options` of trajectories that record them) against a
     /// model of `options` options: each must be in `0..options`.
     pub fn check_latent_options(&self, options: usize) -> Result<(), DataError> {

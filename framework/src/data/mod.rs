@@ -310,6 +310,12 @@ impl Trajectory {
         self.latent.as_ref()
     }
 
+    /// The trajectory without its latent option path (fitting never reads it).
+    pub fn without_latent(mut self) -> Self {
+        self.latent = None;
+        self
+    }
+
     /// The undiscounted return Σ r_t (0 without rewards).
     pub fn total_reward(&self) -> f64 {
         self.rewards.as_ref().map_or(0.0, |r| r.iter().sum())

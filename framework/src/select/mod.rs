@@ -162,6 +162,15 @@ pub fn fit_auto(
     };
     auto.validate()?;
     let started = Instant::now();
+    // Candidates with fewer options than the labels of a recorded latent path would refuse the
+    // data; fitting does not read the labels, so the candidates see the data without them.
+    let unlabelled;
+    let data = if data.trajectories().iter().any(|t| t.latent().is_some()) {
+        unlabelled = data.without_latent();
+        &unlabelled
+    } else {
+        data
+    };
     let mut fit = match auto.strategy {
         AutoStrategy::Select => criteria::select(spec, auto, registry, data, observer)?,
         AutoStrategy::PruneMerge => prune::prune_merge(spec, auto, registry, data, observer)?,
