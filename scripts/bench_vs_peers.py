@@ -9,6 +9,9 @@ Writes DIR/optinf.jsonl, DIR/peers/*.log and DIR/table.md (default DIR: target/b
 PEERS is the folder of the peer benchmark scripts (run_peers.sh); they are not part of this
 repository, and the default is a folder shared/bench beside it.
 The peers' virtual environment is made by the peer script on first use (mushroom-rl, hmmlearn).
+The peers in scripts/peers/ (a numpy reference EM iteration, scikit-learn's LogisticRegression) run
+with --peers-python (numpy, scipy and scikit-learn installed) on the data that the pendulum figures
+export (OPTINF_BENCH_EXPORT), so both sides compute the same numbers.
 """
 import argparse
 import datetime
@@ -36,15 +39,35 @@ PAIRS = [
     ("reps_update/1000", r"mushroom REPS\._update N=1000 d=10 GaussianCholesky", "REPS update, 1000 samples, d = 10", "time", 10),
     ("pendulum_episodes", r"numpy vectorised batch", "pendulum episodes/s (10 kHz) vs numpy batched", "rate", None),
     ("pendulum_episodes", r"numpy scalar loop", "pendulum episodes/s vs numpy scalar loop", "rate", None),
+    ("em_iteration/pendulum/5", r"reference: numpy EM iteration pendulum episodes=5$", "EM iteration, pendulum imitation, 3 options, 5 x 100 steps, vs numpy", "time", 50),
+    ("em_iteration/pendulum/50", r"reference: numpy EM iteration pendulum episodes=50$", "EM iteration, pendulum imitation, 3 options, 50 x 100 steps, vs numpy", "time", 50),
+    ("softmax_fit/pendulum/5", r"sklearn LogisticRegression .* default tol pendulum activation episodes=5$", "weighted softmax (activation) fit, 500 samples, vs scikit-learn lbfgs", "time", 20),
+    ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* default tol pendulum activation episodes=50$", "weighted softmax (activation) fit, 5000 samples, vs scikit-learn lbfgs", "time", 20),
+    ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* tol=1e-10 pendulum activation episodes=50$", "weighted softmax fit, 5000 samples, vs scikit-learn lbfgs at tol 1e-10", "time", None),
 ]
 
 
 def run_optinf(out, quick):
-    exe = os.path.join(ROOT, "target", "release", "optinf")
+    target = os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
+    exe = os.path.join(target, "release", "optinf")
     subprocess.run(["cargo", "build", "--release", "--workspace", "--quiet"], cwd=ROOT, check=True)
     cmd = [exe, "bench", "--json"] + (["--quick"] if quick else [])
+    # The pendulum figures write their data for the peers of scripts/peers/ (same numbers).
+    env = dict(os.environ, OPTINF_BENCH_EXPORT=os.path.join(out, "export"))
     with open(os.path.join(out, "optinf.jsonl"), "w") as f:
-        subprocess.run(cmd, cwd=ROOT, check=True, stdout=f)
+        subprocess.run(cmd, cwd=ROOT, check=True, stdout=f, env=env)
+
+
+def run_own_peers(out, python):
+    """The peers in scripts/peers/ (numpy EM reference, scikit-learn), on the exported data, with
+    BLAS on one thread; their logs go to DIR/peers/own/."""
+    logs = os.path.join(out, "peers", "own")
+    os.makedirs(logs, exist_ok=True)
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    for script in ("em_numpy.py", "softmax_sklearn.py"):
+        with open(os.path.join(logs, script.replace(".py", ".log")), "w") as f:
+            subprocess.run([python, os.path.join(ROOT, "scripts", "peers", script), os.path.join(out, "export")],
+                           check=True, stdout=f, env=env)
 
 
 def run_peers(out, peers_dir):
@@ -79,6 +102,8 @@ def main():
     ap.add_argument("--peers-dir", default=os.path.join(ROOT, "..", "shared", "bench"))
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "bench-vs-peers"))
     ap.add_argument("--skip-peers", action="store_true", help="reuse the peer logs in --out")
+    ap.add_argument("--peers-python", default=os.environ.get("PEERS_PY", sys.executable),
+                    help="the Python with numpy, scipy and scikit-learn for scripts/peers/ (default: $PEERS_PY or this one)")
     ap.add_argument("--skip-optinf", action="store_true", help="reuse optinf.jsonl in --out")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
@@ -86,6 +111,7 @@ def main():
         run_optinf(a.out, a.quick)
     if not a.skip_peers:
         run_peers(a.out, a.peers_dir)
+        run_own_peers(a.out, a.peers_python)
     ours, peers = load_optinf(a.out), load_peers(a.out)
     rows = []
     for mine, pattern, what, how, target in PAIRS:

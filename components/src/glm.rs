@@ -30,13 +30,27 @@
 //! multiple of the identity is added until its Cholesky factor exists (Levenberg). The fit stops
 //! when the Newton decrement gᵀH⁻¹g / 2 — the predicted gain still available — is at most
 //! `tolerance · max(1, mass)` (after taking that last small step, which squares the remaining
-//! error), or after `max_iterations` steps.
+//! error), or after `max_iterations` steps (a small cap is a generalised-EM M-step:
+//! `docs/algorithms.md#gem-cap`).
+//!
+//! # Cost
+//! A Newton step is one pass over the samples ([`Pass`]: logits, log-normalisers, probabilities
+//! and J, with the vectorised exp and ln of `vmath`), made at the line search's accepted point,
+//! then the gradient Φᵀ E and the Hessian as one matrix product ([`Derivatives`]: the weighted
+//! Φᵀ D Φ form). `docs/algorithms.md#softmax-fit` describes both.
 
 use nalgebra::{DMatrix, DVector};
 use optinf_framework::component::{FitReport, SampleWeights};
 use optinf_framework::error::{Error, Result, SpecError};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
+
+use crate::vmath::{exp_clamped, ln_positive};
+
+/// Logits up to this bound are exponentiated without the max shift of the log-sum-exp (e^700 and
+/// a sum of a few such terms are finite), which saves one exponential per sample; a row with a
+/// larger logit takes the shifted form.
+const UNSHIFTED_LIMIT: f64 = 700.0;
 
 /// Solver settings shared by the kinds built on [`Multinomial`] (each kind reads them from its
 /// spec fields `l2`, `max_iterations` and `tolerance`).
@@ -102,15 +116,6 @@ pub struct Multinomial {
     /// (K − 1) × d weights; row o holds θ_o.
     weights: DMatrix<f64>,
     classes: usize,
-}
-
-/// Log-sum-exp of a slice (−∞ for an empty one).
-fn lse(z: &[f64]) -> f64 {
-    let m = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !m.is_finite() {
-        return m;
-    }
-    m + z.iter().map(|v| (v - m).exp()).sum::<f64>().ln()
 }
 
 impl Multinomial {
@@ -193,27 +198,21 @@ impl Multinomial {
 
     /// log π(o | φ_t) for every row: `T × K`. The caller has checked `phi`.
     pub fn log_probs(&self, phi: &DMatrix<f64>) -> DMatrix<f64> {
-        Self::log_probs_with(&self.weights, self.classes, phi)
-    }
-
-    fn log_probs_with(weights: &DMatrix<f64>, classes: usize, phi: &DMatrix<f64>) -> DMatrix<f64> {
         let n = phi.nrows();
-        let mut out = DMatrix::zeros(n, classes);
-        if classes <= 1 {
+        let k = self.classes;
+        let mut out = DMatrix::zeros(n, k);
+        if k <= 1 {
             return out;
         }
-        // T × (K − 1) logits.
-        let z = phi * weights.transpose();
-        let mut row = vec![0.0; classes];
+        let mut pass = Pass::new(n, k - 1);
+        pass.evaluate(&self.weights, phi);
+        for o in 0..k - 1 {
+            for t in 0..n {
+                out[(t, o)] = pass.z[(t, o)] - pass.lse[t];
+            }
+        }
         for t in 0..n {
-            for (o, r) in row.iter_mut().enumerate().take(classes - 1) {
-                *r = z[(t, o)];
-            }
-            row[classes - 1] = 0.0;
-            let l = lse(&row);
-            for o in 0..classes {
-                out[(t, o)] = row[o] - l;
-            }
+            out[(t, k - 1)] = -pass.lse[t];
         }
         out
     }
@@ -227,31 +226,13 @@ impl Multinomial {
         weights: &[f64],
         l2: f64,
     ) -> f64 {
-        Self::objective_with(&self.weights, self.classes, phi, targets, weights, l2)
-    }
-
-    fn objective_with(
-        theta: &DMatrix<f64>,
-        classes: usize,
-        phi: &DMatrix<f64>,
-        targets: &DMatrix<f64>,
-        weights: &[f64],
-        l2: f64,
-    ) -> f64 {
-        let lp = Self::log_probs_with(theta, classes, phi);
-        let mut j = 0.0;
-        for (t, w) in weights.iter().enumerate() {
-            if *w == 0.0 {
-                continue;
-            }
-            for o in 0..classes {
-                let y = targets[(t, o)];
-                if y != 0.0 {
-                    j += w * y * lp[(t, o)];
-                }
-            }
+        if self.classes <= 1 {
+            return 0.0;
         }
-        j - 0.5 * l2 * theta.iter().map(|v| v * v).sum::<f64>()
+        let data = FitData::new(phi, targets, weights, self.classes);
+        let mut pass = Pass::new(phi.nrows(), self.classes - 1);
+        pass.evaluate(&self.weights, phi);
+        pass.objective(&data, &self.weights, l2)
     }
 
     /// The gradient ∂J/∂θ, class-major like [`Multinomial::flat`].
@@ -262,86 +243,27 @@ impl Multinomial {
         weights: &[f64],
         l2: f64,
     ) -> Vec<f64> {
-        let probs = self.log_probs(phi).map(f64::exp);
-        self.gradient_at(phi, targets, weights, l2, &probs)
+        if self.classes <= 1 {
+            return Vec::new();
+        }
+        let data = FitData::new(phi, targets, weights, self.classes);
+        let mut pass = Pass::new(phi.nrows(), self.classes - 1);
+        pass.evaluate(&self.weights, phi);
+        let mut work = Derivatives::new(phi, self.classes - 1);
+        work.evaluate(&data, &pass, &self.weights, l2)
+            .0
             .iter()
             .copied()
             .collect()
     }
 
-    fn gradient_at(
-        &self,
-        phi: &DMatrix<f64>,
-        targets: &DMatrix<f64>,
-        weights: &[f64],
-        l2: f64,
-        probs: &DMatrix<f64>,
-    ) -> DVector<f64> {
-        let (n, d) = phi.shape();
-        let r = self.classes - 1;
-        // Residual matrix E = W̃Y − U P (T × (K − 1)); g_o = Φᵀ E_o − λ θ_o.
-        let mut e = DMatrix::zeros(n, r);
-        for t in 0..n {
-            let w = weights[t];
-            if w == 0.0 {
-                continue;
-            }
-            let s: f64 = (0..self.classes).map(|o| targets[(t, o)]).sum();
-            for o in 0..r {
-                e[(t, o)] = w * (targets[(t, o)] - s * probs[(t, o)]);
-            }
-        }
-        let g = phi.transpose() * e; // d × (K − 1)
-        let mut out = DVector::zeros(r * d);
-        for o in 0..r {
-            for j in 0..d {
-                out[o * d + j] = g[(j, o)] - l2 * self.weights[(o, j)];
-            }
-        }
-        out
-    }
-
-    fn neg_hessian(
-        &self,
-        phi: &DMatrix<f64>,
-        targets: &DMatrix<f64>,
-        weights: &[f64],
-        l2: f64,
-        probs: &DMatrix<f64>,
-    ) -> DMatrix<f64> {
-        let (n, d) = phi.shape();
-        let r = self.classes - 1;
-        let u: Vec<f64> = (0..n)
-            .map(|t| weights[t] * (0..self.classes).map(|o| targets[(t, o)]).sum::<f64>())
-            .collect();
-        let mut h = DMatrix::zeros(r * d, r * d);
-        let mut scaled = DMatrix::zeros(n, d);
-        for o in 0..r {
-            for o2 in o..r {
-                for t in 0..n {
-                    let p = probs[(t, o)];
-                    let c = u[t] * p * (if o == o2 { 1.0 } else { 0.0 } - probs[(t, o2)]);
-                    for j in 0..d {
-                        scaled[(t, j)] = c * phi[(t, j)];
-                    }
-                }
-                let block = phi.transpose() * &scaled;
-                h.view_mut((o * d, o2 * d), (d, d)).copy_from(&block);
-                if o2 != o {
-                    h.view_mut((o2 * d, o * d), (d, d))
-                        .copy_from(&block.transpose());
-                }
-            }
-        }
-        for i in 0..r * d {
-            h[(i, i)] += l2;
-        }
-        h
-    }
-
     /// Newton's method from the current weights (see the module docs). `weights` are the
     /// normalised sample weights w̃ (summing to the mass); the caller has checked every input.
     /// Zero total weight keeps the weights.
+    ///
+    /// Every Newton step costs one pass over the samples: the pass at the accepted trial point of
+    /// the line search ([`Pass::evaluate`]: logits, probabilities, log-normalisers and J) is the
+    /// pass at which the next gradient and Hessian are formed.
     pub fn fit(
         &mut self,
         phi: &DMatrix<f64>,
@@ -353,15 +275,20 @@ impl Multinomial {
         if mass <= 0.0 || self.classes <= 1 || self.weights.is_empty() {
             return FitReport::kept();
         }
+        let n = phi.nrows();
+        let r = self.classes - 1;
         let l2 = solver.l2;
         let threshold = solver.tolerance * mass.max(1.0);
-        let mut objective = self.objective(phi, targets, weights, l2);
+        let data = FitData::new(phi, targets, weights, self.classes);
+        let mut work = Derivatives::new(phi, r);
+        let mut pass = Pass::new(n, r);
+        let mut trial_pass = Pass::new(n, r);
+        pass.evaluate(&self.weights, phi);
+        let mut objective = pass.objective(&data, &self.weights, l2);
         let mut converged = false;
         let mut iterations = 0;
         while iterations < solver.max_iterations {
-            let probs = self.log_probs(phi).map(f64::exp);
-            let g = self.gradient_at(phi, targets, weights, l2, &probs);
-            let h = self.neg_hessian(phi, targets, weights, l2, &probs);
+            let (g, h) = work.evaluate(&data, &pass, &self.weights, l2);
             let Some(step) = solve_psd(h, &g) else {
                 break;
             };
@@ -374,7 +301,8 @@ impl Multinomial {
                 // O(√decrement) to O(decrement) (quadratic convergence). Its gain is below the
                 // rounding of J, so it is accepted unless J drops by more than rounding.
                 let trial = self.stepped(&step, 1.0);
-                let value = Self::objective_with(&trial, self.classes, phi, targets, weights, l2);
+                trial_pass.evaluate(&trial, phi);
+                let value = trial_pass.objective(&data, &trial, l2);
                 if value.is_finite() && value >= objective - 1e-12 * objective.abs().max(1.0) {
                     self.weights = trial;
                     objective = value;
@@ -387,10 +315,12 @@ impl Multinomial {
             let mut accepted = false;
             while t > 1e-12 {
                 let trial = self.stepped(&step, t);
-                let value = Self::objective_with(&trial, self.classes, phi, targets, weights, l2);
+                trial_pass.evaluate(&trial, phi);
+                let value = trial_pass.objective(&data, &trial, l2);
                 if value.is_finite() && value >= objective + 1e-4 * t * decrement {
                     self.weights = trial;
                     objective = value;
+                    std::mem::swap(&mut pass, &mut trial_pass);
                     accepted = true;
                     break;
                 }
@@ -410,9 +340,7 @@ impl Multinomial {
             notes: Vec::new(),
         }
     }
-}
 
-impl Multinomial {
     /// The weights moved by `t` times the class-major `step`.
     fn stepped(&self, step: &DVector<f64>, t: f64) -> DMatrix<f64> {
         let (r, d) = self.weights.shape();
@@ -423,6 +351,234 @@ impl Multinomial {
             }
         }
         trial
+    }
+}
+
+/// The data of one fit in the form every pass reads: with r = K − 1 free classes,
+/// wy_t(o) = w̃_t y_t(o) for o < r and u_t = w̃_t Σ_o y_t(o) over all K classes.
+struct FitData<'a> {
+    phi: &'a DMatrix<f64>,
+    /// T × r.
+    wy: DMatrix<f64>,
+    /// T.
+    u: Vec<f64>,
+}
+
+impl<'a> FitData<'a> {
+    fn new(phi: &'a DMatrix<f64>, targets: &DMatrix<f64>, weights: &[f64], classes: usize) -> Self {
+        let n = phi.nrows();
+        let r = classes - 1;
+        let wy = DMatrix::from_fn(n, r, |t, o| weights[t] * targets[(t, o)]);
+        let u = (0..n)
+            .map(|t| weights[t] * (0..classes).map(|o| targets[(t, o)]).sum::<f64>())
+            .collect();
+        FitData { phi, wy, u }
+    }
+}
+
+/// One pass over the samples at one θ (r = K − 1 free classes, the reference's logit 0): the
+/// logits z = Φ θᵀ, the log-normalisers lse_t = log(1 + Σ_{o<r} e^{z_t(o)}) and the
+/// probabilities π_t(o) = e^{z_t(o)} / (1 + Σ_{o'} e^{z_t(o')}) — directly in a row whose logits are
+/// at most [`UNSHIFTED_LIMIT`], otherwise as m_t + log Σ e^{z − m_t} with m_t = max_o z_t(o) —
+/// with the vectorised exp and ln of `vmath`. Every loop runs down a column (contiguous in
+/// column-major storage), so it is vector code, and every value is computed by the same
+/// operations wherever it sits in the batch.
+struct Pass {
+    /// T × r logits.
+    z: DMatrix<f64>,
+    /// T × r probabilities of the free classes.
+    probs: DMatrix<f64>,
+    /// T log-normalisers.
+    lse: Vec<f64>,
+    /// T row maxima m_t.
+    max: Vec<f64>,
+    /// T sums Σ_o e^{z_t(o) − m_t}, the reference class included.
+    sum: Vec<f64>,
+}
+
+impl Pass {
+    fn new(n: usize, r: usize) -> Self {
+        Pass {
+            z: DMatrix::zeros(n, r),
+            probs: DMatrix::zeros(n, r),
+            lse: vec![0.0; n],
+            max: vec![0.0; n],
+            sum: vec![0.0; n],
+        }
+    }
+
+    /// The logits, log-normalisers and probabilities at the (K − 1) × d weights `theta`.
+    fn evaluate(&mut self, theta: &DMatrix<f64>, phi: &DMatrix<f64>) {
+        let n = phi.nrows();
+        let r = theta.nrows();
+        phi.mul_to(&theta.transpose(), &mut self.z);
+        // m_t = max(0, max_o z_t(o)), kept only where it exceeds the unshifted range: the choice
+        // is made per row, so that a row's bits do not depend on the other rows of its batch.
+        self.max.fill(0.0);
+        for o in 0..r {
+            let z = &self.z.as_slice()[o * n..(o + 1) * n];
+            for (m, v) in self.max.iter_mut().zip(z) {
+                *m = if *v > *m { *v } else { *m };
+            }
+        }
+        for m in self.max.iter_mut() {
+            *m = if *m > UNSHIFTED_LIMIT { *m } else { 0.0 };
+        }
+        // The reference class: e^{0 − m_t}, 1 in the unshifted range.
+        for (s, m) in self.sum.iter_mut().zip(&self.max) {
+            *s = if *m == 0.0 { 1.0 } else { exp_clamped(-*m) };
+        }
+        for o in 0..r {
+            let z = &self.z.as_slice()[o * n..(o + 1) * n];
+            let p = &mut self.probs.as_mut_slice()[o * n..(o + 1) * n];
+            for (((p, v), m), s) in p.iter_mut().zip(z).zip(&self.max).zip(self.sum.iter_mut()) {
+                *p = exp_clamped(*v - *m);
+                *s += *p;
+            }
+        }
+        for ((l, m), s) in self.lse.iter_mut().zip(&self.max).zip(&self.sum) {
+            *l = *m + ln_positive(*s);
+        }
+        for o in 0..r {
+            let p = &mut self.probs.as_mut_slice()[o * n..(o + 1) * n];
+            for (p, s) in p.iter_mut().zip(&self.sum) {
+                *p /= *s;
+            }
+        }
+    }
+
+    /// J(θ) = Σ_t (Σ_{o<r} w̃_t y_t(o) z_t(o) − u_t lse_t) − (λ/2)‖θ‖², summed in the order of t
+    /// (rows without weight skipped, so that they cannot make J undefined).
+    fn objective(&self, data: &FitData<'_>, theta: &DMatrix<f64>, l2: f64) -> f64 {
+        let r = self.z.ncols();
+        let mut j = 0.0;
+        for (t, u) in data.u.iter().enumerate() {
+            if *u == 0.0 {
+                continue;
+            }
+            let mut row = -u * self.lse[t];
+            for o in 0..r {
+                row += data.wy[(t, o)] * self.z[(t, o)];
+            }
+            j += row;
+        }
+        j - 0.5 * l2 * theta.iter().map(|v| v * v).sum::<f64>()
+    }
+}
+
+/// The gradient and the negative Hessian at one pass (see [`Derivatives::evaluate`]); its buffers
+/// are reused by every Newton step of a fit.
+struct Derivatives {
+    /// d × T: Φᵀ, copied once per fit so that the product reads it in place.
+    phi_t: DMatrix<f64>,
+    /// T × (r + P·d), P = r(r + 1)/2 pairs o ≤ o': the residuals E = W̃Y − U P (r columns), then
+    /// per pair the columns c_{oo'} ∘ φ_j with c_{oo'} = u π(o) (δ_{oo'} − π(o')).
+    columns: DMatrix<f64>,
+    /// d × r: Φᵀ E.
+    gradient: DMatrix<f64>,
+    /// d × P·d: Φᵀ times the curvature columns.
+    product: DMatrix<f64>,
+}
+
+impl Derivatives {
+    fn new(phi: &DMatrix<f64>, r: usize) -> Self {
+        let (n, d) = phi.shape();
+        let width = r + r * (r + 1) / 2 * d;
+        Derivatives {
+            phi_t: phi.transpose(),
+            columns: DMatrix::zeros(n, width),
+            gradient: DMatrix::zeros(d, r),
+            product: DMatrix::zeros(d, width - r),
+        }
+    }
+
+    /// The gradient g_o = Φᵀ (w̃ y(o) − u π(o)) − λ θ_o (class-major) and the negative Hessian
+    /// H_{o,o'} = Φᵀ diag(u π(o) (δ_{oo'} − π(o'))) Φ + λ I δ_{oo'} at `pass`: g from Φᵀ E (dot
+    /// products down Φ's columns), H from one matrix product Φᵀ [C_{00} ∘ Φ | C_{01} ∘ Φ | …] (a
+    /// GEMM of d × T by T × P·d) instead of a sum of T outer products. H is filled from the upper
+    /// triangle of each diagonal block, so it is exactly symmetric.
+    fn evaluate(
+        &mut self,
+        data: &FitData<'_>,
+        pass: &Pass,
+        theta: &DMatrix<f64>,
+        l2: f64,
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let (r, d) = theta.shape();
+        let n = data.u.len();
+        let (wy, p) = (data.wy.as_slice(), pass.probs.as_slice());
+        let phi = data.phi.as_slice();
+        let cols = self.columns.as_mut_slice();
+        let (residuals, curvature) = cols.split_at_mut(r * n);
+        for o in 0..r {
+            let rows = o * n..(o + 1) * n;
+            for ((e, (wy, p)), u) in residuals[rows.clone()]
+                .iter_mut()
+                .zip(wy[rows.clone()].iter().zip(&p[rows]))
+                .zip(&data.u)
+            {
+                *e = wy - u * p;
+            }
+        }
+        let mut block = curvature.chunks_exact_mut(d * n);
+        for o in 0..r {
+            for o2 in o..r {
+                let Some(block) = block.next() else { break };
+                let (po, po2) = (&p[o * n..(o + 1) * n], &p[o2 * n..(o2 + 1) * n]);
+                let delta = if o == o2 { 1.0 } else { 0.0 };
+                let (c, rest) = block.split_at_mut(n);
+                for (((c, u), a), b) in c.iter_mut().zip(&data.u).zip(po).zip(po2) {
+                    *c = u * a * (delta - b);
+                }
+                for (j, col) in rest.chunks_exact_mut(n).enumerate() {
+                    let x = &phi[(j + 1) * n..(j + 2) * n];
+                    for ((s, c), x) in col.iter_mut().zip(c.iter()).zip(x) {
+                        *s = c * x;
+                    }
+                }
+                // Column 0 last: it held c until now.
+                for (c, x) in c.iter_mut().zip(&phi[..n]) {
+                    *c *= x;
+                }
+            }
+        }
+        // The gradient's columns by dot products down Φ's columns (`tr_mul`), the Hessian's by
+        // the product with Φᵀ.
+        data.phi
+            .tr_mul_to(&self.columns.columns(0, r), &mut self.gradient);
+        self.product.gemm(
+            1.0,
+            &self.phi_t,
+            &self.columns.columns(r, self.columns.ncols() - r),
+            0.0,
+        );
+        let g = DVector::from_fn(r * d, |i, _| {
+            let (o, j) = (i / d, i % d);
+            self.gradient[(j, o)] - l2 * theta[(o, j)]
+        });
+        let mut h = DMatrix::zeros(r * d, r * d);
+        let mut pair = 0;
+        for o in 0..r {
+            for o2 in o..r {
+                let base = pair * d;
+                for j2 in 0..d {
+                    for j in 0..d {
+                        let v = if o == o2 && j > j2 {
+                            self.product[(j2, base + j)]
+                        } else {
+                            self.product[(j, base + j2)]
+                        };
+                        h[(o * d + j, o2 * d + j2)] = v;
+                        h[(o2 * d + j2, o * d + j)] = v;
+                    }
+                }
+                pair += 1;
+            }
+        }
+        for i in 0..r * d {
+            h[(i, i)] += l2;
+        }
+        (g, h)
     }
 }
 
@@ -492,4 +648,70 @@ pub fn check_targets(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn model(scale: f64) -> (Multinomial, DMatrix<f64>) {
+        let (k, d, n) = (4, 3, 37);
+        let rows: Vec<Vec<f64>> = (0..k - 1)
+            .map(|o| {
+                (0..d)
+                    .map(|j| scale * ((o * d + j) as f64 * 0.7).sin())
+                    .collect()
+            })
+            .collect();
+        let m = Multinomial::from_rows(k, d, &rows).unwrap();
+        let phi = DMatrix::from_fn(n, d, |t, j| ((t * d + j) as f64 * 1.3).cos());
+        (m, phi)
+    }
+
+    /// The reference: log π(o | φ) by the library's exp and ln, max-shifted.
+    fn library_log_probs(m: &Multinomial, phi: &DMatrix<f64>) -> DMatrix<f64> {
+        let z = phi * m.weights().transpose();
+        let k = m.classes();
+        DMatrix::from_fn(phi.nrows(), k, |t, o| {
+            let row: Vec<f64> = (0..k)
+                .map(|c| if c + 1 < k { z[(t, c)] } else { 0.0 })
+                .collect();
+            let top = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let lse = top + row.iter().map(|v| (v - top).exp()).sum::<f64>().ln();
+            row[o] - lse
+        })
+    }
+
+    #[test]
+    fn log_probs_match_the_library_functions_in_both_forms() {
+        // Scale 1: every logit is small (the unshifted form); 1000: some rows exceed 700 (shifted).
+        for scale in [1.0, 1000.0] {
+            let (m, phi) = model(scale);
+            let (ours, reference) = (m.log_probs(&phi), library_log_probs(&m, &phi));
+            for (a, b) in ours.iter().zip(reference.iter()) {
+                assert!(a.is_finite() || *b == f64::NEG_INFINITY, "{a} vs {b}");
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                    "scale {scale}: {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn each_row_gets_the_same_bits_in_any_batch() {
+        for scale in [1.0, 1000.0] {
+            let (m, phi) = model(scale);
+            let whole = m.log_probs(&phi);
+            for (start, len) in [(0, 1), (3, 5), (10, 27), (36, 1)] {
+                let part = m.log_probs(&phi.rows(start, len).into_owned());
+                for t in 0..len {
+                    for o in 0..m.classes() {
+                        assert_eq!(part[(t, o)].to_bits(), whole[(start + t, o)].to_bits());
+                    }
+                }
+            }
+        }
+    }
 }

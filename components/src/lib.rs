@@ -100,6 +100,7 @@ pub mod sub_policy;
 mod table;
 pub mod termination;
 mod util;
+mod vmath;
 
 pub use util::{MAX_PARAMETERS, ScaleSpec};
 

@@ -551,19 +551,25 @@ impl SubPolicy for LinearGaussian {
         if total <= 0.0 {
             return Ok(FitReport::kept());
         }
-        let d = phi.ncols();
+        let (n, d) = phi.shape();
+        let da = a.ncols();
         let wv = DVector::from_column_slice(&w);
-        // Rows scaled by their weights, column by column (contiguous in column-major storage);
-        // products with a transpose by `tr_mul`, which reads the matrix in place.
-        let mut xw = phi.clone();
-        for mut col in xw.column_iter_mut() {
+        // The weighted scatter of Z = [Φ | A] is one product Zᵀ (w ∘ Z), whose blocks are the
+        // normal matrix ΦᵀWΦ and the right-hand side ΦᵀWA. Rows are scaled by their weights
+        // column by column (contiguous in column-major storage); `tr_mul` reads Z in place.
+        let mut z = DMatrix::zeros(n, d + da);
+        z.columns_mut(0, d).copy_from(phi);
+        z.columns_mut(d, da).copy_from(a);
+        let mut zw = z.clone();
+        for mut col in zw.column_iter_mut() {
             col.component_mul_assign(&wv);
         }
-        let mut normal = phi.tr_mul(&xw);
+        let scatter_z = z.tr_mul(&zw);
+        let mut normal = scatter_z.view((0, 0), (d, d)).into_owned();
         for j in 0..d {
             normal[(j, j)] += self.ridge + self.shrinkage * normal[(j, j)];
         }
-        let rhs = xw.tr_mul(a); // d × d_a
+        let rhs = scatter_z.view((0, d), (d, da)).into_owned(); // d × d_a
         if !(normal.iter().all(|v| v.is_finite()) && rhs.iter().all(|v| v.is_finite())) {
             return Err(Error::numerical(
                 PLACE,
