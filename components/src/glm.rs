@@ -34,9 +34,9 @@
 //! `docs/algorithms.md#gem-cap`).
 //!
 //! # Cost
-//! A Newton step is one pass over the samples ([`Pass`]: logits, log-normalisers, probabilities
+//! A Newton step is one pass over the samples (`Pass`: logits, log-normalisers, probabilities
 //! and J, with the vectorised exp and ln of `vmath`), made at the line search's accepted point,
-//! then the gradient Φᵀ E and the Hessian as one matrix product ([`Derivatives`]: the weighted
+//! then the gradient Φᵀ E and the Hessian as one matrix product (`Derivatives`: the weighted
 //! Φᵀ D Φ form). `docs/algorithms.md#softmax-fit` describes both.
 
 use nalgebra::{DMatrix, DVector};
@@ -118,6 +118,15 @@ pub struct Multinomial {
     classes: usize,
 }
 
+/// Log-sum-exp of a slice (−∞ for an empty one).
+fn lse(z: &[f64]) -> f64 {
+    let m = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !m.is_finite() {
+        return m;
+    }
+    m + z.iter().map(|v| (v - m).exp()).sum::<f64>().ln()
+}
+
 impl Multinomial {
     /// All weights zero (uniform probabilities) for `classes` ≥ 1 classes over `dim` features.
     pub fn zeros(classes: usize, dim: usize) -> Self {
@@ -196,23 +205,29 @@ impl Multinomial {
         }
     }
 
-    /// log π(o | φ_t) for every row: `T × K`. The caller has checked `phi`.
+    /// log π(o | φ_t) for every row: `T × K`, with the max-shifted log-sum-exp and the library's
+    /// `exp` and `ln`, so that the component tables of the E-step (and the saved models' scores)
+    /// keep their bits; the fit's own passes use the vectorised `Pass`. The caller has checked
+    /// `phi`.
     pub fn log_probs(&self, phi: &DMatrix<f64>) -> DMatrix<f64> {
         let n = phi.nrows();
-        let k = self.classes;
-        let mut out = DMatrix::zeros(n, k);
-        if k <= 1 {
+        let classes = self.classes;
+        let mut out = DMatrix::zeros(n, classes);
+        if classes <= 1 {
             return out;
         }
-        let mut pass = Pass::new(n, k - 1);
-        pass.evaluate(&self.weights, phi);
-        for o in 0..k - 1 {
-            for t in 0..n {
-                out[(t, o)] = pass.z[(t, o)] - pass.lse[t];
-            }
-        }
+        // T × (K − 1) logits.
+        let z = phi * self.weights.transpose();
+        let mut row = vec![0.0; classes];
         for t in 0..n {
-            out[(t, k - 1)] = -pass.lse[t];
+            for (o, r) in row.iter_mut().enumerate().take(classes - 1) {
+                *r = z[(t, o)];
+            }
+            row[classes - 1] = 0.0;
+            let l = lse(&row);
+            for o in 0..classes {
+                out[(t, o)] = row[o] - l;
+            }
         }
         out
     }
@@ -262,7 +277,7 @@ impl Multinomial {
     /// Zero total weight keeps the weights.
     ///
     /// Every Newton step costs one pass over the samples: the pass at the accepted trial point of
-    /// the line search ([`Pass::evaluate`]: logits, probabilities, log-normalisers and J) is the
+    /// the line search (`Pass::evaluate`: logits, probabilities, log-normalisers and J) is the
     /// pass at which the next gradient and Hessian are formed.
     pub fn fit(
         &mut self,
@@ -669,28 +684,24 @@ mod tests {
         (m, phi)
     }
 
-    /// The reference: log π(o | φ) by the library's exp and ln, max-shifted.
-    fn library_log_probs(m: &Multinomial, phi: &DMatrix<f64>) -> DMatrix<f64> {
-        let z = phi * m.weights().transpose();
+    /// log π(o | φ) from the fit's vectorised pass.
+    fn pass_log_probs(m: &Multinomial, phi: &DMatrix<f64>) -> DMatrix<f64> {
         let k = m.classes();
+        let mut pass = Pass::new(phi.nrows(), k - 1);
+        pass.evaluate(m.weights(), phi);
         DMatrix::from_fn(phi.nrows(), k, |t, o| {
-            let row: Vec<f64> = (0..k)
-                .map(|c| if c + 1 < k { z[(t, c)] } else { 0.0 })
-                .collect();
-            let top = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let lse = top + row.iter().map(|v| (v - top).exp()).sum::<f64>().ln();
-            row[o] - lse
+            let z = if o + 1 < k { pass.z[(t, o)] } else { 0.0 };
+            z - pass.lse[t]
         })
     }
 
     #[test]
-    fn log_probs_match_the_library_functions_in_both_forms() {
+    fn the_pass_matches_the_library_log_probs_in_both_forms() {
         // Scale 1: every logit is small (the unshifted form); 1000: some rows exceed 700 (shifted).
         for scale in [1.0, 1000.0] {
             let (m, phi) = model(scale);
-            let (ours, reference) = (m.log_probs(&phi), library_log_probs(&m, &phi));
+            let (ours, reference) = (pass_log_probs(&m, &phi), m.log_probs(&phi));
             for (a, b) in ours.iter().zip(reference.iter()) {
-                assert!(a.is_finite() || *b == f64::NEG_INFINITY, "{a} vs {b}");
                 assert!(
                     (a - b).abs() <= 1e-12 * b.abs().max(1.0),
                     "scale {scale}: {a} vs {b}"
@@ -700,12 +711,12 @@ mod tests {
     }
 
     #[test]
-    fn each_row_gets_the_same_bits_in_any_batch() {
+    fn each_row_of_the_pass_gets_the_same_bits_in_any_batch() {
         for scale in [1.0, 1000.0] {
             let (m, phi) = model(scale);
-            let whole = m.log_probs(&phi);
+            let whole = pass_log_probs(&m, &phi);
             for (start, len) in [(0, 1), (3, 5), (10, 27), (36, 1)] {
-                let part = m.log_probs(&phi.rows(start, len).into_owned());
+                let part = pass_log_probs(&m, &phi.rows(start, len).into_owned());
                 for t in 0..len {
                     for o in 0..m.classes() {
                         assert_eq!(part[(t, o)].to_bits(), whole[(start + t, o)].to_bits());
