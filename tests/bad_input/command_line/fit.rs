@@ -105,7 +105,12 @@ pub fn cases() -> Vec<CliCase> {
                 r#"{"options": "two", "activation": {"type": "tabular"}, "termination": {"type": "tabular"}, "sub_policy": {"type": "categorical"}}"#,
             )],
             args: FIT,
-            contains: &["spec.json", "field `options`", "invalid type"],
+            contains: &[
+                "spec.json",
+                "field `options`",
+                "expected a whole number of options",
+                "found \"two\"",
+            ],
         },
         CliCase {
             name: "fit: feature-graph cycle",

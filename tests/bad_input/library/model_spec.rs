@@ -124,7 +124,12 @@ pub fn cases() -> Vec<LibCase> {
             name: "spec: wrongly typed field",
             run: || parse(&with(base(), "/options", json!("two"))).map(|_| ()),
             expect: |e| matches!(e, Error::Json { .. }),
-            contains: &["spec.json", "field `options`", "invalid type"],
+            contains: &[
+                "spec.json",
+                "field `options`",
+                "expected a whole number of options",
+                "found \"two\"",
+            ],
         },
         LibCase {
             name: "spec: wrongly typed component field",

@@ -257,6 +257,17 @@ pub(super) fn learned_checks<F: FamilyKit>(
 
     run(report, "deterministic", || {
         let train = need()?;
+        // After perturb alone as well: a fit that converges exactly would erase a perturbation
+        // that ignores its seed.
+        let (pa, pb) = (
+            perturbed(f, stream::PERTURB)?,
+            perturbed(f, stream::PERTURB)?,
+        );
+        bits_equal(
+            "parameters of two seeded runs after perturb",
+            &F::parameters(&pa),
+            &F::parameters(&pb),
+        )?;
         let a = fitted(f, train)?;
         let b = fitted(f, train)?;
         bits_equal(
