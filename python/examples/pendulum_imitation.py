@@ -16,10 +16,10 @@ import gymnasium
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-import optinf  # noqa: E402 (registers optinf/Pendulum-v0)
+import optinf
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
 

@@ -15,8 +15,12 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Dict, List, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
+from . import rl, spaces
+from ._data import Dataset
+from ._model import FitReport, FitWarning, OptionModel, Policy
 from ._optinf import (
     DataError,
     Error,
@@ -28,42 +32,39 @@ from ._optinf import (
 )
 from ._optinf import list_kinds as _list_kinds
 from ._optinf import run as _run
-from ._data import Dataset
-from ._model import FitReport, FitWarning, OptionModel, Policy
 from ._plugins import load_plugin, plugin_paths
-from . import rl, spaces
 
 __all__ = [
+    "DataError",
     "Dataset",
-    "OptionModel",
-    "Policy",
+    "Error",
+    "FileError",
     "FitReport",
     "FitWarning",
-    "Error",
-    "SpecError",
-    "DataError",
     "InferenceError",
+    "OptionModel",
     "PluginError",
-    "FileError",
-    "run",
-    "list_kinds",
-    "record_demonstrations",
-    "load_plugin",
-    "rl",
-    "spaces",
+    "Policy",
+    "SpecError",
     "__version__",
+    "list_kinds",
+    "load_plugin",
+    "record_demonstrations",
+    "rl",
+    "run",
+    "spaces",
 ]
 
 
 def run(
     spec_path: Any,
-    out: Optional[Any] = None,
+    out: Any | None = None,
     quick: bool = False,
     progress: bool = True,
     force: bool = False,
     resume: bool = False,
     plugins: Sequence[Any] = (),
-) -> Dict[str, Any]:
+) -> dict[str, Any]:
     """Runs an experiment spec into a run folder, as ``optinf run`` does (``out``: the folder,
     default ``runs/<name>-<timestamp>``; ``quick``: apply the spec's quick patch; ``progress``:
     print each finished job on stderr). Gives the summary (``summary.json``) with the folder
@@ -84,10 +85,10 @@ def run(
 
 
 def record_demonstrations(
-    env: Dict[str, Any],
+    env: dict[str, Any],
     episodes: int = 5,
     seed: int = 0,
-    settings: Optional[Dict[str, Any]] = None,
+    settings: dict[str, Any] | None = None,
     plugins: Sequence[Any] = (),
 ) -> Dataset:
     """Records ``episodes`` episodes of an optinf environment's demonstration policy (the
@@ -100,7 +101,7 @@ def record_demonstrations(
     return Dataset(raw.record_demonstrations(json.dumps(settings or {}), int(episodes), int(seed)))
 
 
-def list_kinds(plugins: Sequence[Any] = ()) -> List[Dict[str, str]]:
+def list_kinds(plugins: Sequence[Any] = ()) -> list[dict[str, str]]:
     """Every registered kind (built-in, loaded plugins, ``plugins``), as ``optinf list``
     prints them: ``family``, ``kind``, ``origin``, ``summary``."""
     return json.loads(_list_kinds(plugin_paths(plugins)))

@@ -20,11 +20,7 @@ def rows(x: Any, trajectory: int, field: str, width: int) -> np.ndarray:
         )
     if a.ndim == 1 and width == 1:
         a = a.reshape(-1, 1)
-    elif a.ndim == 1:
-        raise DataError(
-            f"trajectory {trajectory}: {field} has shape {a.shape}; expected (T, {width}), one row per step"
-        )
-    elif a.ndim != 2:
+    elif a.ndim == 1 or a.ndim != 2:
         raise DataError(
             f"trajectory {trajectory}: {field} has shape {a.shape}; expected (T, {width}), one row per step"
         )

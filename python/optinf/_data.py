@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Dict, Iterator, Optional, Sequence, Tuple, Union
+from collections.abc import Iterator, Sequence
+from typing import Any, Union
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from . import _arrays, spaces
 from ._optinf import RawDataset
 
 PathLike = Union[str, "os.PathLike[str]"]
-Trajectory = Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]
+Trajectory = tuple[np.ndarray, np.ndarray, np.ndarray | None]
 
 
 class Dataset:
@@ -28,7 +29,7 @@ class Dataset:
     the path as given, as ``optinf fit`` records the path it was given.
     """
 
-    def __init__(self, raw: RawDataset, source: Optional[str] = None) -> None:
+    def __init__(self, raw: RawDataset, source: str | None = None) -> None:
         self._raw = raw
         self.source = source
 
@@ -37,11 +38,11 @@ class Dataset:
         cls,
         states: Sequence[Any],
         actions: Sequence[Any],
-        rewards: Optional[Sequence[Optional[Any]]] = None,
+        rewards: Sequence[Any | None] | None = None,
         observation_space: spaces.SpaceLike = None,
         action_space: spaces.SpaceLike = None,
-        source: Optional[str] = None,
-    ) -> "Dataset":
+        source: str | None = None,
+    ) -> Dataset:
         """A data set from one array per trajectory.
 
         ``states[i]`` is ``(T_i, d)`` (or ``(T_i,)`` when d = 1, e.g. a discrete state),
@@ -69,12 +70,12 @@ class Dataset:
         return cls(raw, source)
 
     @classmethod
-    def load(cls, path: PathLike) -> "Dataset":
+    def load(cls, path: PathLike) -> Dataset:
         """Reads a demonstrations file (``optinf-demonstrations``, as ``optinf demos`` writes)."""
         return cls(RawDataset.load(os.fspath(path)), os.fspath(path))
 
     @classmethod
-    def from_json(cls, text: str, source: Optional[str] = None) -> "Dataset":
+    def from_json(cls, text: str, source: str | None = None) -> Dataset:
         """Parses the demonstrations format from a string."""
         return cls(RawDataset.from_json(text, source or "data set"), source)
 
@@ -90,12 +91,12 @@ class Dataset:
         return self._raw.to_json()
 
     @property
-    def observation_space(self) -> Dict[str, Any]:
+    def observation_space(self) -> dict[str, Any]:
         """The observation space (optinf's dict form; ``optinf.spaces.to_gym`` converts it)."""
         return json.loads(self._raw.observation_space())
 
     @property
-    def action_space(self) -> Dict[str, Any]:
+    def action_space(self) -> dict[str, Any]:
         """The action space (optinf's dict form)."""
         return json.loads(self._raw.action_space())
 

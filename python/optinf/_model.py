@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 import os
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Union
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from ._data import Dataset, PathLike
 from ._optinf import RawDataset, RawModel, RawPolicy
 from ._plugins import plugin_paths
 
-SpecLike = Union[Dict[str, Any], str, "os.PathLike[str]"]
+SpecLike = Union[dict[str, Any], str, "os.PathLike[str]"]
 
 
 class FitWarning(UserWarning):
@@ -27,23 +28,23 @@ class FitWarning(UserWarning):
 class FitReport:
     """How EM went: one entry per E-step (iteration 0 is the initial parameters)."""
 
-    log_likelihood: List[float]
+    log_likelihood: list[float]
     """Σ log p(τ) after each iteration."""
-    option_usage: List[List[float]]
+    option_usage: list[list[float]]
     """The fraction of steps in each option, after each iteration."""
     iterations: int
     """The number of M-steps taken."""
     converged: bool
     """True when the tolerance stopped EM (False: the iteration cap)."""
-    warnings: List[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
     """The fit's warnings (also raised as :class:`FitWarning`)."""
-    summary: Dict[str, Any] = field(default_factory=dict)
+    summary: dict[str, Any] = field(default_factory=dict)
     """The ``"fitted"`` record saved with the model (as ``optinf fit`` writes it)."""
-    history: List[Dict[str, Any]] = field(default_factory=list)
+    history: list[dict[str, Any]] = field(default_factory=list)
     """Every iteration's full report (log-likelihood, relative change, usage, durations)."""
 
 
-def _trajectory_data(model: "OptionModel", trajectory: Any) -> Tuple[RawDataset, bool]:
+def _trajectory_data(model: OptionModel, trajectory: Any) -> tuple[RawDataset, bool]:
     """A data set of one trajectory ``(states, actions)`` (or a Dataset as it is), in the
     model's spaces; the flag says whether it was one trajectory."""
     if isinstance(trajectory, Dataset):
@@ -82,7 +83,7 @@ class Policy:
         """Starts a new episode (the next act activates an option)."""
         self._raw.reset()
 
-    def act(self, observation: Any) -> Tuple[Union[int, np.ndarray], int]:
+    def act(self, observation: Any) -> tuple[int | np.ndarray, int]:
         """The action in ``observation`` and the active option: ``(action, option)``, the
         action an int for a discrete action space, a float64 array otherwise."""
         action, option, terminated = self._raw.act(_arrays.observation(observation))
@@ -102,16 +103,16 @@ class OptionModel:
     def from_spec(
         cls,
         spec: SpecLike,
-        data: Union[Dataset, Tuple[spaces.SpaceLike, spaces.SpaceLike], None] = None,
+        data: Dataset | tuple[spaces.SpaceLike, spaces.SpaceLike] | None = None,
         plugins: Sequence[PathLike] = (),
-    ) -> "OptionModel":
+    ) -> OptionModel:
         """Builds the model of ``spec`` — a dict, or the path of a spec file (whose relative
         plugin paths are resolved against its folder, as ``optinf fit`` does) — over the spaces
         of ``data`` (a Dataset, or ``(observation_space, action_space)``), unless the spec names
         its own. ``plugins`` are loaded besides the spec's and those of :func:`optinf.load_plugin`.
         """
         extra = plugin_paths(plugins)
-        kwargs: Dict[str, Any] = {}
+        kwargs: dict[str, Any] = {}
         if isinstance(data, Dataset):
             kwargs["data"] = data._raw
         elif data is not None:
@@ -125,12 +126,12 @@ class OptionModel:
         return cls(raw)
 
     @classmethod
-    def load(cls, path: PathLike, plugins: Sequence[PathLike] = ()) -> "OptionModel":
+    def load(cls, path: PathLike, plugins: Sequence[PathLike] = ()) -> OptionModel:
         """Loads a model saved by :meth:`save` or ``optinf fit``."""
         return cls(RawModel.load(os.fspath(path), plugin_paths(plugins)))
 
     @classmethod
-    def from_dict(cls, d: Dict[str, Any], plugins: Sequence[PathLike] = ()) -> "OptionModel":
+    def from_dict(cls, d: dict[str, Any], plugins: Sequence[PathLike] = ()) -> OptionModel:
         """A model from :meth:`to_dict`'s form (a saved model)."""
         return cls.from_spec(d, None, plugins)
 
@@ -138,7 +139,7 @@ class OptionModel:
         """Saves the model atomically, in the format and bytes of ``optinf fit``."""
         self._raw.save(os.fspath(path), overwrite)
 
-    def to_dict(self) -> Dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         """The saved-model form: spaces, features, every component with its parameters."""
         return json.loads(self._raw.to_json())
 
@@ -152,20 +153,20 @@ class OptionModel:
         return self._raw.options()
 
     @property
-    def observation_space(self) -> Dict[str, Any]:
+    def observation_space(self) -> dict[str, Any]:
         """The observation space (optinf's dict form)."""
         return json.loads(self._raw.observation_space())
 
     @property
-    def action_space(self) -> Dict[str, Any]:
+    def action_space(self) -> dict[str, Any]:
         """The action space (optinf's dict form)."""
         return json.loads(self._raw.action_space())
 
     def fit(
         self,
         data: Dataset,
-        seed: Optional[int] = None,
-        callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
+        seed: int | None = None,
+        callback: Callable[[dict[str, Any]], Any] | None = None,
     ) -> FitReport:
         """Fits the model to ``data`` by EM from a fresh initialisation, exactly as ``optinf
         fit`` does (``seed``: the spec's seed when None). ``callback(report)`` hears every
@@ -177,7 +178,9 @@ class OptionModel:
             raise TypeError(f"fit takes an optinf.Dataset, not {type(data).__name__}")
         cb = None
         if callback is not None:
-            cb = lambda text: callback(json.loads(text))  # noqa: E731
+
+            def cb(text: str) -> Any:
+                return callback(json.loads(text))
         source = data.source if data.source is not None else "<arrays>"
         out = json.loads(self._raw.fit(data._raw, source, seed, cb))
         history, summary = out["history"], out["summary"]
@@ -194,13 +197,13 @@ class OptionModel:
             history=history,
         )
 
-    def log_likelihood(self, data: Union[Dataset, Any]) -> np.ndarray:
+    def log_likelihood(self, data: Dataset | Any) -> np.ndarray:
         """log p(τ) of every trajectory of ``data`` (a float64 array), or of one trajectory
         ``(states, actions)`` (an array of one)."""
         raw, _ = _trajectory_data(self, data)
         return self._raw.log_likelihood(raw)
 
-    def posteriors(self, trajectory: Any) -> Union[np.ndarray, List[np.ndarray]]:
+    def posteriors(self, trajectory: Any) -> np.ndarray | list[np.ndarray]:
         """The E-step's posteriors of a trajectory ``(states, actions)`` as a ``(T, K, 2)``
         array: ``[t, o, 0]`` = p(o_t = o, b_t = 0 | τ), ``[t, o, 1]`` = p(o_t = o, b_t = 1 | τ)
         — the numbers of ``optinf score --posteriors``. Given a Dataset, a list of them."""
@@ -208,7 +211,7 @@ class OptionModel:
         out = self._raw.posteriors(raw)
         return out[0] if one else out
 
-    def segment(self, trajectory: Any) -> Union[Tuple[np.ndarray, np.ndarray], List[Tuple[np.ndarray, np.ndarray]]]:
+    def segment(self, trajectory: Any) -> tuple[np.ndarray, np.ndarray] | list[tuple[np.ndarray, np.ndarray]]:
         """The most likely option path (Viterbi) of a trajectory: ``(options, terminations)``,
         int64 and bool arrays of length T. Given a Dataset, a list of them."""
         raw, one = _trajectory_data(self, trajectory)

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Dict, List, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from ._optinf import load_plugin as _load_plugin
 
-_LOADED: List[str] = []
+_LOADED: list[str] = []
 
 
-def load_plugin(path: Any) -> Dict[str, Any]:
+def load_plugin(path: Any) -> dict[str, Any]:
     """Loads the plugin library at ``path`` (its code runs in this process) and makes its kinds
     available to every later call. Gives what it holds: ``name``, ``path``, ``sha256``,
     ``framework_version`` and ``kinds`` (each ``family``, ``kind``, ``summary``)."""
@@ -22,6 +23,6 @@ def load_plugin(path: Any) -> Dict[str, Any]:
     return info
 
 
-def plugin_paths(extra: Sequence[Any] = ()) -> List[str]:
+def plugin_paths(extra: Sequence[Any] = ()) -> list[str]:
     """The loaded plugins and ``extra``."""
     return list(_LOADED) + [os.fspath(p) for p in extra]

@@ -13,9 +13,9 @@ Observations of a Box space are float64 arrays, of a Discrete space ints.
 
 from __future__ import annotations
 
-from typing import Any, Dict, Optional, Sequence, Tuple
-
 import json
+from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -25,7 +25,7 @@ from ._optinf import RawEnv
 from ._plugins import plugin_paths
 
 #: Gymnasium id → optinf environment kind.
-ENVIRONMENTS: Dict[str, str] = {
+ENVIRONMENTS: dict[str, str] = {
     "optinf/Pendulum-v0": "pendulum",
     "optinf/TwoRooms-v0": "two_rooms",
     "optinf/Corridors-v0": "corridors",
@@ -36,12 +36,12 @@ ENVIRONMENTS: Dict[str, str] = {
 class OptinfEnv(gymnasium.Env):
     """An optinf environment (kind ``kind`` with settings ``settings``) as a Gymnasium one."""
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(
         self,
         kind: str = "pendulum",
-        render_mode: Optional[str] = None,
+        render_mode: str | None = None,
         plugins: Sequence[Any] = (),
         **settings: Any,
     ) -> None:
@@ -59,12 +59,12 @@ class OptinfEnv(gymnasium.Env):
             return int(obs[0])
         return np.asarray(obs, dtype=np.float64)
 
-    def reset(self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None) -> Tuple[Any, Dict[str, Any]]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         episode_seed = int(self.np_random.integers(0, 2**63 - 1))
         return self._observation(self._raw.reset(episode_seed)), {}
 
-    def step(self, action: Any) -> Tuple[Any, float, bool, bool, Dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         if self._act["type"] == "discrete":
             a: Any = int(action)
         else:

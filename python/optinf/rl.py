@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, List, Optional, Sequence, Union
+from typing import Any
 
 import numpy as np
 
@@ -28,13 +29,13 @@ class TrainResult:
 
     model: OptionModel
     """The model after the last iteration."""
-    metrics: List[Dict[str, Any]] = field(default_factory=list)
+    metrics: list[dict[str, Any]] = field(default_factory=list)
     """Per iteration: ``iteration``, ``training`` (``average_return``, ``steps_to_goal``,
     ``option_usage``, ...), ``diagnostics`` (the weighter's), ``log_likelihood``,
     ``evaluation`` (or None), ``seconds``."""
 
     @property
-    def returns(self) -> List[float]:
+    def returns(self) -> list[float]:
         """The average training return of every iteration."""
         return [m["training"]["average_return"] for m in self.metrics]
 
@@ -48,7 +49,7 @@ class _GymAdapter:
         self.action_space = env.action_space
         self.discrete_action = spaces.is_discrete(env.action_space)
 
-    def reset(self, seed: int) -> List[float]:
+    def reset(self, seed: int) -> list[float]:
         obs, _info = self.env.reset(seed=int(seed))
         return _arrays.observation(obs)
 
@@ -62,7 +63,7 @@ class _GymAdapter:
         return _arrays.observation(obs), float(reward), bool(terminated), bool(truncated)
 
 
-def _max_steps(env: Any, given: Optional[int]) -> int:
+def _max_steps(env: Any, given: int | None) -> int:
     if given is not None:
         return int(given)
     spec = getattr(env, "spec", None)
@@ -75,14 +76,14 @@ def _max_steps(env: Any, given: Optional[int]) -> int:
 
 
 def train(
-    model_spec: Union[Dict[str, Any], str, "os.PathLike[str]"],
+    model_spec: dict[str, Any] | str | os.PathLike[str],
     env: Any,
-    weighter: Dict[str, Any],
-    rl: Dict[str, Any],
+    weighter: dict[str, Any],
+    rl: dict[str, Any],
     seed: int = 0,
     plugins: Sequence[Any] = (),
-    callback: Optional[Callable[[Dict[str, Any]], Any]] = None,
-    max_steps: Optional[int] = None,
+    callback: Callable[[dict[str, Any]], Any] | None = None,
+    max_steps: int | None = None,
 ) -> TrainResult:
     """Trains an option model by reinforcement learning.
 
@@ -102,8 +103,10 @@ def train(
             spec_text = f.read()
     cb = None
     if callback is not None:
-        cb = lambda text: callback(json.loads(text))  # noqa: E731
-    common = dict(plugins=plugin_paths(plugins), callback=cb)
+
+        def cb(text: str) -> Any:
+            return callback(json.loads(text))
+    common = {"plugins": plugin_paths(plugins), "callback": cb}
     if isinstance(env, dict):
         raw, text = _train(
             spec_text, json.dumps(weighter), json.dumps(rl), int(seed),

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Dict, Union
+from typing import Any, Union
 
-SpaceLike = Union[Dict[str, Any], Any]
+SpaceLike = Union[dict[str, Any], Any]
 
 
-def to_dict(space: SpaceLike) -> Dict[str, Any]:
+def to_dict(space: SpaceLike) -> dict[str, Any]:
     """The optinf JSON form of ``space`` (a dict in that form, or a Gymnasium Box/Discrete)."""
     if isinstance(space, dict):
         return space

@@ -66,7 +66,7 @@ def test_spec_error_carries_the_cli_message(tmp_path, monkeypatch, optinf_bin, d
     assert "unknown sub_policy kind `no_such_policy`" in message and message.startswith("bad.json")
     cli = subprocess.run(
         [optinf_bin, "fit", "--spec", "bad.json", "--data", "demo.json", "--out", "m.json"],
-        capture_output=True, text=True,
+        capture_output=True, text=True, check=False,
     )
     assert cli.returncode != 0 and message in cli.stderr
     with pytest.raises(optinf.SpecError, match=r"options"):

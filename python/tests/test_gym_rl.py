@@ -62,7 +62,7 @@ def _greedy_steps(model, env, episodes=5):
     for e in range(episodes):
         obs, _ = env.reset(seed=e)
         policy.reset()
-        for t in range(1, 31):
+        for t in range(1, 31):  # noqa: B007 (t is read after the loop)
             action, _ = policy.act(obs)
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
@@ -87,7 +87,7 @@ def test_chain_mdp_is_learned_to_the_optimal_policy(weighter):
 
 
 def test_train_is_reproducible():
-    kw = dict(weighter={"type": "q_learning", "gamma": 0.95}, rl={"iterations": 3, "episodes": 4}, seed=7, max_steps=30)
+    kw = {"weighter": {"type": "q_learning", "gamma": 0.95}, "rl": {"iterations": 3, "episodes": 4}, "seed": 7, "max_steps": 30}
     a = optinf.rl.train(MODEL, env=Chain(), **kw)
     b = optinf.rl.train(MODEL, env=Chain(), **kw)
     assert a.model.to_json() == b.model.to_json()

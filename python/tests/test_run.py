@@ -2,8 +2,9 @@
 
 import json
 
-import optinf
 from conftest import REPO
+
+import optinf
 
 
 def test_run_quick_pendulum_imitation(tmp_path):

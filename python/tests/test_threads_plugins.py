@@ -9,7 +9,8 @@ import optinf
 
 
 def test_fit_in_one_thread_while_another_keeps_running(demos, pendulum_model_spec):
-    spec = dict(pendulum_model_spec, em={"iterations": 60, "tolerance": 0.0})
+    # Long enough that a fit holding the GIL would leave the loop below a handful of ticks.
+    spec = dict(pendulum_model_spec, em={"iterations": 300, "tolerance": 0.0})
     model = optinf.OptionModel.from_spec(spec, demos)
     done = threading.Event()
     box = {}
@@ -19,16 +20,15 @@ def test_fit_in_one_thread_while_another_keeps_running(demos, pendulum_model_spe
         done.set()
 
     t = threading.Thread(target=work)
-    started = time.perf_counter()
     t.start()
     ticks = 0
     while not done.is_set():
         ticks += 1  # pure Python work: it runs only while the fit does not hold the GIL
         time.sleep(0)
     t.join()
-    elapsed = time.perf_counter() - started
-    assert box["report"].iterations == 60
-    assert elapsed > 0.05 and ticks > 100, (elapsed, ticks)
+    assert box["report"].iterations == 300
+    # The loop ran while the fit did: the fit released the GIL (no claim on the time it took).
+    assert ticks > 100, ticks
 
 
 def test_plugin_loaded_from_python_is_used_in_a_fit(squashed_gaussian, demos, pendulum_model_spec):
