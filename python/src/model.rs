@@ -154,6 +154,14 @@ impl RawModel {
             let name = spec_file
                 .as_ref()
                 .map_or(place.to_string(), |p| p.display().to_string());
+            if spec.options.auto().is_some() {
+                // Refused rather than fitted silently with K_max options.
+                let e = optinf_framework::Error::from(optinf_framework::error::SpecError::invalid(
+                    "options",
+                    "{\"auto\": ...} is not available from Python yet; choose K with `optinf fit` (it prints the table per K) and give that number here",
+                ));
+                return Err(to_py(&e.within(name), About::Spec));
+            }
             let model = OptionModel::build(&spec, &registry, obs.as_ref(), act.as_ref())
                 .map_err(|e| to_py(&e.within(name), About::Spec))?;
             Ok(RawModel::new(model))
