@@ -250,6 +250,25 @@ fn em_fits_a_model_with_the_plugin_sub_policy() {
 
 /// What a plugin's fit could not take from the data crosses the boundary: identical actions hold
 /// the plugin sub-policy's variance at its floor, and the EM engine warns as for a built-in one.
+/// Fits the model of `spec` to `data` with `iterations` EM iterations from `seed`: the model
+/// and EM's warnings.
+fn fit_for_warnings(
+    registry: &Registry,
+    spec: &Value,
+    data: &Dataset,
+    iterations: usize,
+    seed: u64,
+) -> (OptionModel, Vec<EmWarning>) {
+    let spec = OptionModel::parse_spec(&spec.to_string(), "fit").unwrap();
+    let mut model = OptionModel::for_data(&spec, registry, data).unwrap();
+    let em = EmSpec {
+        iterations,
+        ..EmSpec::default()
+    };
+    let out = fit(&mut model, data, None, &spec.init, seed, &em, &mut Silent).unwrap();
+    (model, out.warnings)
+}
+
 #[test]
 fn a_plugin_fits_notes_reach_the_em_warnings() {
     let registry = registry_with(&["optinf_test_plugin_linear_gaussian"]);
@@ -277,15 +296,8 @@ fn a_plugin_fits_notes_reach_the_em_warnings() {
         "sub_policy": {"type": "lg/linear_gaussian", "features": "b"},
         "init": {"type": "kmeans"}
     });
-    let spec = OptionModel::parse_spec(&spec.to_string(), "fit").unwrap();
-    let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
-    let em = EmSpec {
-        iterations: 5,
-        ..EmSpec::default()
-    };
-    let out = fit(&mut model, &data, None, &spec.init, 3, &em, &mut Silent).unwrap();
-    let floor = out
-        .warnings
+    let (_, warnings) = fit_for_warnings(&registry, &spec, &data, 5, 3);
+    let floor = warnings
         .iter()
         .find(|w| matches!(w, EmWarning::VarianceAtFloor { .. }));
     assert!(
@@ -298,8 +310,7 @@ fn a_plugin_fits_notes_reach_the_em_warnings() {
                 ..
             })
         ),
-        "{:?}",
-        out.warnings
+        "{warnings:?}"
     );
 }
 
@@ -323,15 +334,8 @@ fn a_parameter_at_its_bound_reaches_the_em_warnings_from_a_plugin() {
         "sub_policy": {"type": "laplace/constant", "min_scale": 0.01},
         "init": {"type": "none"}
     });
-    let spec = OptionModel::parse_spec(&spec.to_string(), "fit").unwrap();
-    let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
-    let em = EmSpec {
-        iterations: 3,
-        ..EmSpec::default()
-    };
-    let out = fit(&mut model, &data, None, &spec.init, 0, &em, &mut Silent).unwrap();
-    let warning = out
-        .warnings
+    let (model, warnings) = fit_for_warnings(&registry, &spec, &data, 3, 0);
+    let warning = warnings
         .iter()
         .find(|w| matches!(w, EmWarning::ParameterAtBound { .. }));
     assert_eq!(
@@ -344,8 +348,7 @@ fn a_parameter_at_its_bound_reaches_the_em_warnings_from_a_plugin() {
             count: 1,
             bound: 0.01,
         }),
-        "{:?}",
-        out.warnings
+        "{warnings:?}"
     );
     let text = warning.unwrap().to_string();
     assert!(
