@@ -78,6 +78,8 @@ pub fn evaluate(
     let (mut steps, mut activations, mut ended) = (0usize, 0usize, 0usize);
     let mut kept = Vec::new();
     for i in 0..n {
+        // A stop request ends the evaluation between rollouts (the job is then re-run on resume).
+        optinf_framework::interrupt::check(|| format!("evaluation rollout {i} of {n}"))?;
         let mut rng = seeded(seed, EVALUATION_BASE + i as u64);
         let t = model.rollout(env, ActionMode::Sample, None, &mut rng)?;
         if let Some(s) = success {

@@ -276,9 +276,12 @@ impl Experiment {
             .par_iter()
             .filter_map(|job| {
                 let checkpoint = driver.checkpoint_path(&job.id);
-                let outcome = prepared
-                    .run_job(job, Some(&checkpoint))
-                    .and_then(|record| driver.save(&job.id, &record).map(|()| record));
+                // After a stop request no job starts: the finished ones are saved, the rest
+                // run on resume.
+                let outcome =
+                    optinf_framework::interrupt::check(|| format!("job {} not started", job.id))
+                        .and_then(|()| prepared.run_job(job, Some(&checkpoint)))
+                        .and_then(|record| driver.save(&job.id, &record).map(|()| record));
                 if let Some(o) = &options.observer {
                     o.finished(&job.id, outcome.as_ref());
                 }

@@ -289,6 +289,8 @@ pub fn run_em_prepared(
         };
         observer.observe_iteration(&report)?;
         history.push(report);
+        // A stop request (Ctrl-C) ends the loop after a completed iteration, in every restart.
+        crate::interrupt::check(|| format!("EM iteration {iteration}"))?;
         if change.is_some_and(|c| c < em.tolerance) {
             converged = true;
             break;
