@@ -42,6 +42,10 @@ class FitReport:
     """The ``"fitted"`` record saved with the model (as ``optinf fit`` writes it)."""
     history: list[dict[str, Any]] = field(default_factory=list)
     """Every iteration's full report (log-likelihood, relative change, usage, durations)."""
+    auto: dict[str, Any] | None = None
+    """For a spec whose options are ``{"auto": ...}``: the settings and how K was chosen
+    (``report.chosen``, the criterion of every K tried in ``report.candidates``, or the
+    prune/merge steps in ``report.changes``); the history is the chosen fit's."""
 
 
 def _trajectory_data(model: OptionModel, trajectory: Any) -> tuple[RawDataset, bool]:
@@ -173,7 +177,9 @@ class OptionModel:
         iteration (a dict: ``iteration``, ``log_likelihood``, ``relative_change``,
         ``option_usage``, ...); an exception from it stops the fit and is raised. Warnings are
         raised as :class:`FitWarning`. The GIL is released while EM runs; Ctrl-C stops it
-        after the current iteration with ``KeyboardInterrupt``."""
+        after the current iteration with ``KeyboardInterrupt``. When the spec's options are
+        ``{"auto": {...}}`` the number of options is chosen from ``data`` as ``optinf fit``
+        chooses it, the model takes the chosen K, and :attr:`FitReport.auto` says how."""
         if not isinstance(data, Dataset):
             raise TypeError(f"fit takes an optinf.Dataset, not {type(data).__name__}")
         cb = None
@@ -195,6 +201,7 @@ class OptionModel:
             warnings=msgs,
             summary=summary,
             history=history,
+            auto=summary.get("options"),
         )
 
     def log_likelihood(self, data: Dataset | Any) -> np.ndarray:

@@ -52,6 +52,12 @@ class OptinfEnv(gymnasium.Env):
         self._act = json.loads(self._raw.action_space())
         self.observation_space = spaces.to_gym(self._obs)
         self.action_space = spaces.to_gym(self._act)
+        if kind == "pendulum":
+            # optinf's pendulum takes any finite torque and clips it to ±max_torque (its Gaussian
+            # sub-policies propose raw torques); to Gymnasium agents, which need a bounded Box to
+            # scale their actions, the space is the range that has an effect.
+            limit = float(json.loads(self._raw.settings())["max_torque"])
+            self.action_space = gymnasium.spaces.Box(-limit, limit, shape=(1,), dtype=np.float64)
         self.max_steps = self._raw.max_steps()
 
     def _observation(self, obs: Any) -> Any:

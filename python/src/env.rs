@@ -55,6 +55,12 @@ impl RawEnv {
         Ok(space_to_json(&g.0.action_space()))
     }
 
+    /// The environment's settings as JSON (every field, defaults filled in).
+    fn settings(&self) -> PyResult<String> {
+        let g = self.env.lock().map_err(|_| poisoned())?;
+        Ok(g.0.to_spec().to_string())
+    }
+
     /// Steps after which an episode is truncated.
     fn max_steps(&self) -> PyResult<usize> {
         Ok(self.env.lock().map_err(|_| poisoned())?.0.max_steps())

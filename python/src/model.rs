@@ -10,6 +10,7 @@ use optinf_framework::em::{IterationReport, PreparedData, e_step, fit, most_like
 use optinf_framework::io::Overwrite;
 use optinf_framework::policy::ActionMode;
 use optinf_framework::rng::{ChaCha8Rng, seeded, streams};
+use optinf_framework::spec::AutoOptions;
 use optinf_framework::{Action, Error, ModelSpec, OptionModel};
 use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
@@ -49,12 +50,17 @@ pub fn registry(paths: &[PathBuf]) -> PyResult<optinf_framework::Registry> {
 #[pyclass(module = "optinf._optinf", frozen)]
 pub struct RawModel {
     pub(crate) model: Shared,
+    /// For a spec whose options are `{"auto": ...}`: that spec and its plugin paths. Every fit
+    /// then chooses K afresh (`docs/algorithms.md#auto-options`) and replaces the model, which
+    /// has K_max options until the first fit.
+    auto: Option<(ModelSpec, AutoOptions, Vec<PathBuf>)>,
 }
 
 impl RawModel {
     pub(crate) fn new(model: OptionModel) -> Self {
         RawModel {
             model: Arc::new(Mutex::new(model)),
+            auto: None,
         }
     }
 }
@@ -154,17 +160,13 @@ impl RawModel {
             let name = spec_file
                 .as_ref()
                 .map_or(place.to_string(), |p| p.display().to_string());
-            if spec.options.auto().is_some() {
-                // Refused rather than fitted silently with K_max options.
-                let e = optinf_framework::Error::from(optinf_framework::error::SpecError::invalid(
-                    "options",
-                    "{\"auto\": ...} is not available from Python yet; choose K with `optinf fit` (it prints the table per K) and give that number here",
-                ));
-                return Err(to_py(&e.within(name), About::Spec));
-            }
             let model = OptionModel::build(&spec, &registry, obs.as_ref(), act.as_ref())
-                .map_err(|e| to_py(&e.within(name), About::Spec))?;
-            Ok(RawModel::new(model))
+                .map_err(|e| to_py(&e.within(&name), About::Spec))?;
+            let mut raw = RawModel::new(model);
+            if let Some(auto) = spec.options.auto().cloned() {
+                raw.auto = Some((spec, auto, all));
+            }
+            Ok(raw)
         })
     }
 
@@ -201,11 +203,9 @@ impl RawModel {
                     .lock()
                     .map_err(|_| Error::input("fit", "the model was poisoned by a failed call"))?;
                 let seed = seed.unwrap_or(model.seed());
-                let (init, em) = (model.init_spec().clone(), model.em_spec().clone());
-                // EM itself does not look at the stop request: the observer does, after
-                // every iteration (a Ctrl-C seen by the waiting thread sets it).
+                // EM stops after the iteration in which the waiting thread saw a Ctrl-C (it
+                // sets the stop request), in every restart.
                 let mut observer = |r: &IterationReport| -> Result<(), Error> {
-                    optinf_framework::interrupt::check(|| format!("EM iteration {}", r.iteration))?;
                     if let Some(cb) = &callback {
                         let text = serde_json::to_string(r).unwrap_or_default();
                         Python::attach(|py| cb.call1(py, (text,)).map(|_| ()))
@@ -213,17 +213,43 @@ impl RawModel {
                     }
                     Ok(())
                 };
-                let outcome = fit(
-                    &mut model,
-                    &data.data,
-                    None,
-                    &init,
-                    seed,
-                    &em,
-                    &mut observer,
-                )
-                .map_err(|e| e.within(&source))?;
-                let summary = fitted_summary(&source, seed, &model, &outcome);
+                let (outcome, options) = match &self.auto {
+                    Some((spec, auto, plugins)) => {
+                        // As `optinf fit` does for an auto spec: K chosen from the data.
+                        let mut spec = spec.clone();
+                        spec.seed = seed;
+                        let registry = optinf::registry_with_plugins(plugins)?;
+                        let chosen = optinf_framework::select::fit_auto(
+                            &spec,
+                            &registry,
+                            &data.data,
+                            &mut observer,
+                        )
+                        .map_err(|e| e.within(&source))?;
+                        let options =
+                            optinf_framework::select::fitted_summary(auto, &chosen.report);
+                        *model = chosen.model;
+                        (chosen.outcome, Some(options))
+                    }
+                    None => {
+                        let (init, em) = (model.init_spec().clone(), model.em_spec().clone());
+                        let outcome = fit(
+                            &mut model,
+                            &data.data,
+                            None,
+                            &init,
+                            seed,
+                            &em,
+                            &mut observer,
+                        )
+                        .map_err(|e| e.within(&source))?;
+                        (outcome, None)
+                    }
+                };
+                let mut summary = fitted_summary(&source, seed, &model, &outcome);
+                if let Some(options) = options {
+                    summary["options"] = options;
+                }
                 model.set_fitted(summary.clone());
                 Ok::<_, Error>(json!({"history": outcome.history, "summary": summary}).to_string())
             })?;

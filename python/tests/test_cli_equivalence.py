@@ -45,6 +45,30 @@ def test_fit_from_numpy_is_byte_identical_to_optinf_fit(tmp_path, monkeypatch, o
     assert other.to_json().encode() != py_bytes
 
 
+def test_an_automatic_number_of_options_is_chosen_as_optinf_fit_chooses_it(
+    tmp_path, monkeypatch, optinf_bin, demos, pendulum_model_spec
+):
+    monkeypatch.chdir(tmp_path)
+    spec = dict(pendulum_model_spec, options={"auto": {"max": 3, "strategy": "select", "criterion": "bic"}})
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    demos.save("demo.json")
+    data = optinf.Dataset.load("demo.json")
+    model = optinf.OptionModel.from_spec("spec.json", data)
+    assert model.options == 3  # K_max until the fit chooses
+    report = model.fit(data, seed=2)
+    model.save("python.json")
+    subprocess.run(
+        [optinf_bin, "fit", "--spec", "spec.json", "--data", "demo.json", "--out", "cli.json", "--seed", "2", "-q"],
+        check=True,
+    )
+    assert (tmp_path / "python.json").read_bytes() == (tmp_path / "cli.json").read_bytes()
+    assert report.auto is not None
+    candidates = report.auto["report"]["candidates"]
+    assert [c["options"] for c in candidates] == [1, 2, 3]
+    best = min(candidates, key=lambda c: c["bic"])
+    assert report.auto["report"]["chosen"] == model.options == best["options"]
+
+
 def test_posteriors_equal_optinf_score_to_the_bit(tmp_path, monkeypatch, optinf_bin, demos, pendulum_model_spec):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "spec.json").write_text(json.dumps(pendulum_model_spec))

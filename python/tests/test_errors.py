@@ -137,9 +137,3 @@ def test_fit_warnings_are_python_warnings():
         report = model.fit(data)
     assert report.warnings == report.summary["warnings"] and len(report.warnings) == 1
 
-
-def test_an_automatic_number_of_options_is_refused_not_fitted_with_k_max(demos, pendulum_model_spec):
-    spec = dict(pendulum_model_spec, options={"auto": {"max": 4}})
-    with pytest.raises(optinf.SpecError, match="not available from Python yet") as e:
-        optinf.OptionModel.from_spec(spec, demos)
-    assert "options" in str(e.value)

@@ -15,8 +15,18 @@ import optinf.gym
 
 @pytest.mark.parametrize("env_id", sorted(optinf.gym.ENVIRONMENTS))
 def test_check_env_passes_on_every_optinf_environment(env_id):
+    import warnings
+
     env = gymnasium.make(env_id)
-    check_env(env.unwrapped, skip_render_check=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    # The checker's only remark may be its advice to normalise a Box to [-1, 1]: the pendulum's
+    # space is its torque range in Nm, as the paper states it (an unbounded space would warn).
+    remarks = [str(w.message) for w in caught if "symmetric and normalized space" not in str(w.message)]
+    assert not remarks, remarks
+    if env_id == "optinf/Pendulum-v0":
+        assert np.isfinite(env.action_space.high).all() and env.action_space.high[0] == 30.0
     obs, _ = env.reset(seed=3)
     assert env.observation_space.contains(obs)
     again, _ = env.reset(seed=3)

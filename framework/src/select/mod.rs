@@ -179,7 +179,12 @@ pub fn fit_auto(
     Ok(fit)
 }
 
-/// The settings of `auto` as the fitted model records them, with the report.
+/// The settings of `auto` as the fitted model records them, with the report. The wall time is
+/// left out, so that the same data, spec and seed give the same model file byte for byte.
 pub fn fitted_summary(auto: &AutoOptions, report: &AutoReport) -> serde_json::Value {
+    let mut report = serde_json::to_value(report).unwrap_or(serde_json::Value::Null);
+    if let Some(r) = report.as_object_mut() {
+        r.remove("seconds");
+    }
     serde_json::json!({"auto": auto, "report": report})
 }
