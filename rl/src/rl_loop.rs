@@ -191,6 +191,44 @@ pub struct RlIteration {
     /// What the weighted EM update could not support (e.g. RL weights that are all zero).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<EmWarning>,
+    /// The options removed after this iteration ([`Pruning`]), as indices of the model this
+    /// iteration sampled from; the next iteration's option indices count the kept ones in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pruned: Vec<usize>,
+}
+
+/// Gives the model with only the options `keep` (indices, in order), from the model after an
+/// update and the batch it was updated on (e.g. `optinf_framework::select::restrict_options`).
+pub type Restrict<'a> = dyn Fn(&OptionModel, &Dataset, &[usize]) -> Result<OptionModel> + 'a;
+
+/// Pruning unused options during learning, as the paper suggests for a model "initialized with
+/// an excessive amount" of options (`docs/algorithms.md#rl-pruning`): after each update, an
+/// option that the iteration's own episodes used on less than `min_usage` of their steps is
+/// removed, while more than `min_options` remain (the most used are kept).
+pub struct Pruning<'a> {
+    /// The fraction of the iteration's steps below which an option is removed, in (0, 1).
+    pub min_usage: f64,
+    /// The fewest options to keep, ≥ 1.
+    pub min_options: usize,
+    /// Builds the smaller model.
+    pub restrict: &'a Restrict<'a>,
+}
+
+impl Pruning<'_> {
+    /// The options to keep given each option's share of the steps, or None to keep all.
+    pub fn keep(&self, usage: &[f64]) -> Option<Vec<usize>> {
+        let k = usage.len();
+        let mut keep: Vec<usize> = (0..k).filter(|&o| usage[o] >= self.min_usage).collect();
+        let floor = self.min_options.clamp(1, k.max(1));
+        if keep.len() < floor {
+            // The most used options, ties to the lower index, back in index order.
+            let mut by_use: Vec<usize> = (0..k).collect();
+            by_use.sort_by(|a, b| usage[*b].total_cmp(&usage[*a]).then(a.cmp(b)));
+            keep = by_use[..floor].to_vec();
+            keep.sort_unstable();
+        }
+        (keep.len() < k).then_some(keep)
+    }
 }
 
 /// Hooks into the RL loop.
@@ -275,6 +313,7 @@ pub fn run_rl(
         RlProgress::default(),
         observer,
         &mut |_: &RlProgress, _: &OptionModel, _: &dyn Weighter| Ok(()),
+        None,
     )
 }
 
@@ -339,7 +378,8 @@ impl RlProgress {
 
 /// Runs the loop from `progress` (the iterations it holds are done), calling `checkpoint` after
 /// every completed iteration and stopping with [`optinf_framework::Error::Interrupted`] after
-/// the checkpoint when an interrupt was requested ([`optinf_framework::interrupt`]).
+/// the checkpoint when an interrupt was requested ([`optinf_framework::interrupt`]). With
+/// `pruning`, unused options are removed after each update ([`Pruning`]).
 #[allow(clippy::too_many_arguments)]
 pub fn run_rl_from(
     model: &mut OptionModel,
@@ -350,6 +390,7 @@ pub fn run_rl_from(
     progress: RlProgress,
     observer: &mut dyn RlObserver,
     checkpoint: &mut dyn FnMut(&RlProgress, &OptionModel, &dyn Weighter) -> Result<()>,
+    pruning: Option<&Pruning<'_>>,
 ) -> Result<Vec<RlIteration>> {
     settings.validate()?;
     let start = Instant::now();
@@ -366,7 +407,7 @@ pub fn run_rl_from(
         min_option_mass: settings.min_option_mass,
         restarts: 1,
     };
-    let k = model.options();
+    let mut k = model.options();
     let RlProgress {
         mut reports,
         mut recent,
@@ -415,6 +456,23 @@ pub fn run_rl_from(
                 last.log_likelihood = ll;
             }
         }
+        let mut pruned = Vec::new();
+        if let Some(keep) =
+            pruning.and_then(|p| p.keep(&training.option_usage).map(|keep| (p, keep)))
+        {
+            let (p, keep) = keep;
+            *model = (p.restrict)(model, &batch, &keep)
+                .map_err(|e| at(e.within("pruning unused options")))?;
+            pruned = (0..k).filter(|o| !keep.contains(o)).collect();
+            k = keep.len();
+            // The reused episodes name options by their old indices: forget their paths
+            // (fitting does not read them).
+            for episodes in recent.iter_mut() {
+                for t in episodes.iter_mut() {
+                    *t = t.clone().without_latent();
+                }
+            }
+        }
         let evaluate = settings.evaluation_episodes > 0
             && (l + 1 == settings.iterations
                 || (settings.evaluation_every > 0 && (l + 1) % settings.evaluation_every == 0));
@@ -440,6 +498,7 @@ pub fn run_rl_from(
             evaluation,
             seconds: elapsed_before + start.elapsed().as_secs_f64(),
             warnings: std::mem::take(&mut outcome.warnings),
+            pruned,
         };
         observer.observe(&report)?;
         reports.push(report);

@@ -4,10 +4,11 @@
 use std::time::Instant;
 
 use optinf_framework::em::initialize;
-use optinf_framework::error::{Error, Result};
+use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{Registry, WeighterContext, split_kind};
+use optinf_framework::spec::AutoStrategy;
 use optinf_framework::{Dataset, ModelSpec, OptionModel, Space};
-use optinf_rl::rl_loop::{RlIteration, RlProgress, run_rl_from};
+use optinf_rl::rl_loop::{Pruning, RlIteration, RlProgress, run_rl_from};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
@@ -126,6 +127,29 @@ pub fn optimal_steps(env_spec: &Value) -> Option<f64> {
     Some(optinf_envs::grid::value_iteration::solve(&world).start_expected_steps())
 }
 
+/// The pruning of a model spec whose options are `{"auto": ...}` (None for a fixed K). In
+/// reinforcement learning the options are pruned from `max` during learning; the `select`
+/// strategy, which fits every K to fixed data, has no meaning there and is refused.
+pub fn pruning_of<'a>(
+    spec: &ModelSpec,
+    restrict: &'a optinf_rl::rl_loop::Restrict<'a>,
+) -> Result<Option<Pruning<'a>>> {
+    let Some(auto) = spec.options.auto() else {
+        return Ok(None);
+    };
+    if auto.strategy != AutoStrategy::PruneMerge {
+        return Err(Error::from(SpecError::invalid(
+            "model.options.auto.strategy",
+            "a reinforcement experiment starts with `max` options and prunes the unused ones while it learns: write \"strategy\": \"prune_merge\" (fitting every K, `select`, needs fixed data; it is for imitation)",
+        )));
+    }
+    Ok(Some(Pruning {
+        min_usage: auto.prune_mass,
+        min_options: auto.min,
+        restrict,
+    }))
+}
+
 /// Runs one (variant, seed) job.
 pub fn run_job(
     registry: &Registry,
@@ -205,6 +229,11 @@ pub fn run_job_checkpointed(
         }
         Ok(())
     };
+    // `"options": {"auto": ...}`: start with `max` options and prune unused ones while learning.
+    let restrict = |m: &OptionModel, batch: &Dataset, keep: &[usize]| {
+        optinf_framework::select::restrict_options(m, &model_spec, registry, keep, batch)
+    };
+    let pruning = pruning_of(&model_spec, &restrict)?;
     let iterations = run_rl_from(
         &mut model,
         &make_env,
@@ -214,6 +243,7 @@ pub fn run_job_checkpointed(
         progress,
         &mut |_: &RlIteration| Ok(()),
         &mut save,
+        pruning.as_ref(),
     )?;
     // Each kind of warning once per job, at the first iteration that raised it.
     let mut warned: Vec<optinf_framework::em::EmWarning> = Vec::new();

@@ -27,7 +27,7 @@ use crate::model::OptionModel;
 use crate::registry::Registry;
 use crate::spec::{AutoCriterion, AutoOptions, AutoStrategy, ModelSpec, OptionCount};
 
-pub use resize::keep_options;
+pub use resize::{keep_options, restrict_options};
 
 /// One candidate number of options of the `select` strategy.
 #[derive(Debug, Clone, PartialEq, Serialize)]
