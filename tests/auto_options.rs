@@ -175,3 +175,22 @@ fn the_auto_form_round_trips_and_bad_values_name_the_field() {
         assert!(e.contains(says) && e.contains("options"), "{e}");
     }
 }
+
+#[test]
+fn an_imitation_run_with_auto_options_plots_the_criterion_against_k() {
+    let out = std::env::temp_dir().join(format!("optinf-auto-plot-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let report =
+        optinf::experiment::Experiment::from_file("experiments/pendulum-imitation-auto.json")
+            .unwrap()
+            .run(&optinf::experiment::RunOptions {
+                quick: true,
+                out: Some(out.clone()),
+                ..Default::default()
+            })
+            .unwrap();
+    let plot = out.join("plots/criterion-strategy-select-bic.png");
+    assert!(report.plots.contains(&plot), "{:?}", report.plots);
+    assert!(std::fs::metadata(&plot).unwrap().len() > 1000);
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -28,6 +28,8 @@ pub mod reinforcement;
 pub mod report;
 #[cfg(feature = "plots")]
 pub mod rl_plots;
+#[cfg(feature = "plots")]
+pub mod select_plots;
 pub mod spec;
 
 use std::path::{Path, PathBuf};
@@ -438,7 +440,9 @@ pub fn plot(run: &Path) -> Result<Vec<PathBuf>> {
         )?);
         f
     } else {
-        pendulum_plots::loglik(&folder)?
+        let mut f = pendulum_plots::loglik(&folder)?;
+        f.extend(select_plots::criterion(&folder)?);
+        f
     };
     if kind == "pendulum" {
         files.extend(pendulum_plots::pendulum(&folder, &registry)?);
