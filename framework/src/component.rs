@@ -354,7 +354,15 @@ pub fn check_features(place: &str, phi: &DMatrix<f64>, expected: usize) -> Resul
     if phi.nrows() == 0 {
         return Err(Error::input(place, "empty batch: give at least one row"));
     }
-    if let Some(i) = phi.iter().position(|v| !v.is_finite()) {
+    // v − v is 0 for a finite v and NaN for NaN or ±∞, so the sum is finite exactly when every
+    // feature is: a branch-free pass the compiler vectorises (this runs at every M-step), and
+    // the position is searched only when it fails.
+    let values = phi.as_slice();
+    let all_finite = values.iter().fold(0.0, |acc, v| acc + (v - v)) == 0.0;
+    if let Some(i) = (!all_finite)
+        .then(|| values.iter().position(|v| !v.is_finite()))
+        .flatten()
+    {
         let (r, c) = (i % phi.nrows(), i / phi.nrows());
         return Err(Error::input(
             place,
