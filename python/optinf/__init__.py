@@ -9,6 +9,9 @@ release the GIL and stop on Ctrl-C.
 Errors are :class:`Error` (subclasses :class:`SpecError`, :class:`DataError` (and its
 :class:`InferenceError`), :class:`PluginError`, :class:`FileError`), each with the CLI's
 one-line message.
+
+:func:`optinf.ray.run` runs an experiment on a Ray cluster, one Ray task per job (``import
+optinf.ray``; it needs Ray, ``pip install 'optinf[ray]'``, and is imported only when used).
 """
 
 from __future__ import annotations
@@ -105,6 +108,15 @@ def list_kinds(plugins: Sequence[Any] = ()) -> list[dict[str, str]]:
     """Every registered kind (built-in, loaded plugins, ``plugins``), as ``optinf list``
     prints them: ``family``, ``kind``, ``origin``, ``summary``."""
     return json.loads(_list_kinds(plugin_paths(plugins)))
+
+
+def __getattr__(name: str) -> Any:
+    # `optinf.ray` on first use: importing optinf does not import Ray.
+    if name == "ray":
+        import importlib
+
+        return importlib.import_module(".ray", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 try:  # optinf's environments as Gymnasium environments, when Gymnasium is installed

@@ -9,11 +9,13 @@
 //! * [`data`]: data sets from numpy arrays and files;
 //! * [`model`]: option models, their fit, scores and policies;
 //! * [`env`](mod@env): environments both ways (optinf's to Python, Python's to the RL loop);
-//! * [`rl`]: the RL loop; [`run`]: experiments, kinds and plugins.
+//! * [`rl`]: the RL loop; [`run`]: experiments, kinds and plugins;
+//! * [`jobs`]: an experiment as jobs for a cluster (the Ray runner's driver and workers).
 
 pub mod data;
 pub mod env;
 pub mod errors;
+pub mod jobs;
 pub mod model;
 pub mod rl;
 pub mod run;
@@ -34,6 +36,8 @@ fn _optinf(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<model::RawModel>()?;
     m.add_class::<model::RawPolicy>()?;
     m.add_class::<env::RawEnv>()?;
+    m.add_class::<jobs::RawDriver>()?;
+    m.add_function(wrap_pyfunction!(jobs::run_job, m)?)?;
     m.add_function(wrap_pyfunction!(rl::train, m)?)?;
     m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add_function(wrap_pyfunction!(run::list_kinds, m)?)?;

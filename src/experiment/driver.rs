@@ -81,6 +81,18 @@ impl<'p> RunDriver<'p> {
         })
     }
 
+    /// The driver of a run folder that [`RunDriver::start`] made for the same `prepared`
+    /// (and `force`), for a caller that keeps the folder between calls rather than the driver
+    /// (the Python package's Ray runner): checks only that `folder` is a run folder, and writes
+    /// nothing.
+    pub fn reopen(prepared: &'p Prepared, folder: &Path, force: bool) -> Result<Self> {
+        Ok(RunDriver {
+            prepared,
+            folder: RunFolder::open(folder)?,
+            force,
+        })
+    }
+
     /// The run folder.
     pub fn root(&self) -> &Path {
         self.folder.root()

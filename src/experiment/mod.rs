@@ -30,6 +30,7 @@ pub mod report;
 pub mod rl_plots;
 pub mod spec;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -63,6 +64,11 @@ pub trait RunObserver: Send + Sync {
         let _ = (id, outcome);
     }
 }
+
+/// Data files given in memory: each file's path as the spec names it, and its text. A job that
+/// runs where the files are not (a cluster's worker) reads them from here; see
+/// [`Experiment::prepare_with_data`] and [`Prepared::data_paths`].
+pub type DataFiles = BTreeMap<PathBuf, String>;
 
 /// How to run an experiment.
 #[derive(Clone, Default)]
@@ -229,6 +235,18 @@ impl Experiment {
     /// variant's environment and model is built once here, so a bad spec fails before any job
     /// starts.
     pub fn prepare(&self, quick: bool, plugins: &[PathBuf]) -> Result<Prepared> {
+        self.prepare_with_data(quick, plugins, DataFiles::new())
+    }
+
+    /// [`Experiment::prepare`], but a data file of the spec or of a variant that `data` holds is
+    /// parsed from there instead of being read from the disk (its errors name the file's path
+    /// all the same): a worker of a cluster runs jobs whose data lives on the driver.
+    pub fn prepare_with_data(
+        &self,
+        quick: bool,
+        plugins: &[PathBuf],
+        data: DataFiles,
+    ) -> Result<Prepared> {
         let in_spec = |e: Error| e.within(&self.place);
         let (spec, mut value) =
             parse_spec_value(self.value.clone(), &self.place, quick).map_err(in_spec)?;
@@ -245,7 +263,7 @@ impl Experiment {
         let variants = plan::variants(&spec, &value, parse_spec).map_err(in_spec)?;
         check_variants(&registry, &variants).map_err(in_spec)?;
         let file_data = match &spec.data {
-            Some(DataSource::File { path }) => Some(Dataset::read(path)?),
+            Some(DataSource::File { path }) => Some(read_data(&data, path)?),
             _ => None,
         };
         let jobs = plan::jobs(spec.kind, &spec.seeds.list(), &variants);
@@ -257,6 +275,7 @@ impl Experiment {
             registry,
             plugins,
             file_data,
+            data,
         })
     }
 
@@ -344,6 +363,15 @@ pub struct Prepared {
     /// `plugins.json`.
     pub plugins: Vec<optinf_framework::plugin::LoadedPlugin>,
     file_data: Option<Dataset>,
+    data: DataFiles,
+}
+
+/// The data set at `path`: parsed from `data` when it holds the file, else read from the disk.
+fn read_data(data: &DataFiles, path: &Path) -> Result<Dataset> {
+    match data.get(path) {
+        Some(text) => Dataset::from_json_str(text, &path.display().to_string()),
+        None => Dataset::read(path),
+    }
 }
 
 impl std::fmt::Debug for Prepared {
@@ -356,6 +384,22 @@ impl std::fmt::Debug for Prepared {
 }
 
 impl Prepared {
+    /// The data files the jobs read, each once, in plan order: the spec's own and those its
+    /// variants name (a variant that sweeps `/data`). A driver that sends jobs elsewhere reads
+    /// them and gives them to the workers' [`Experiment::prepare_with_data`].
+    pub fn data_paths(&self) -> Vec<PathBuf> {
+        let mut paths: Vec<PathBuf> = Vec::new();
+        let specs = std::iter::once(&self.spec).chain(self.variants.iter().map(|v| &v.spec));
+        for spec in specs {
+            if let Some(DataSource::File { path }) = &spec.data
+                && !paths.contains(path)
+            {
+                paths.push(path.clone());
+            }
+        }
+        paths
+    }
+
     /// The job of the plan with this id.
     pub fn job(&self, id: &str) -> Result<&Job> {
         self.jobs.iter().find(|j| j.id == id).ok_or_else(|| {
@@ -377,14 +421,27 @@ impl Prepared {
         let variant = &self.variants[job.variant];
         let (name, spec) = (&variant.name, &variant.spec);
         let record = match spec.kind {
-            ExperimentKind::Imitation => imitation::run_job(
-                &self.registry,
-                spec,
-                name,
-                job.seed,
-                self.file_data.as_ref(),
-            )
-            .map(JobRecord::Imitation),
+            ExperimentKind::Imitation => {
+                // The spec's data file serves every variant; without one, a variant's own data
+                // file is read by the job (from memory when given, else from the disk).
+                let own = match (&self.file_data, &spec.data) {
+                    (None, Some(DataSource::File { path })) if self.data.contains_key(path) => {
+                        Some(
+                            read_data(&self.data, path)
+                                .map_err(|e| e.within(format!("job {}", job.id)))?,
+                        )
+                    }
+                    _ => None,
+                };
+                imitation::run_job(
+                    &self.registry,
+                    spec,
+                    name,
+                    job.seed,
+                    self.file_data.as_ref().or(own.as_ref()),
+                )
+                .map(JobRecord::Imitation)
+            }
             ExperimentKind::Reinforcement => reinforcement::run_job_checkpointed(
                 &self.registry,
                 spec,

@@ -1,0 +1,186 @@
+"""optinf.ray.run on a local Ray cluster (2 CPUs, started once for this module): the run folder is
+the bytes of `optinf run`'s (wall-clock fields aside), a worker killed in a job is retried with
+the same results, a failed job is reported while the others finish and a resume completes the
+folder, and a plugin missing on a worker names the worker and the path."""
+
+import json
+import os
+import pathlib
+import re
+import shutil
+import socket
+import subprocess
+import sys
+
+import pytest
+from conftest import REPO
+
+import optinf
+
+ray = pytest.importorskip("ray")
+
+PENDULUM = REPO / "experiments" / "pendulum-imitation.json"
+GRID = REPO / "experiments" / "grid-worlds.json"
+
+# The only fields that differ between two runs of one spec: the wall-clock times.
+_WALL = re.compile(rb'"(seconds|wall_seconds)":\s*-?[0-9][0-9.eE+-]*')
+_WALL_MD = re.compile(rb"Wall time: [0-9.]+ s")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A local Ray cluster with 2 CPUs (CI's machine has 2 cores)."""
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def _files(folder):
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+
+
+def _masked(path):
+    data = path.read_bytes()
+    return _WALL_MD.sub(b"Wall time: _ s", _WALL.sub(rb'"\1": _', data))
+
+
+def assert_same_folder(a, b):
+    """Every file of two run folders, byte for byte, the wall-clock values masked."""
+    a, b = pathlib.Path(a), pathlib.Path(b)
+    files = _files(a)
+    assert files == _files(b)
+    assert any(f.startswith("models/") for f in files) and any(f.startswith("jobs/") for f in files)
+    for f in files:
+        assert _masked(a / f) == _masked(b / f), f
+
+
+def cli_run(optinf_bin, spec, out, *args):
+    subprocess.run([optinf_bin, "run", str(spec), "--out", str(out), *args], check=True, capture_output=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pendulum_cli(tmp_path_factory, optinf_bin):
+    """`optinf run --quick` of pendulum-imitation, the reference folder."""
+    return cli_run(optinf_bin, PENDULUM, tmp_path_factory.mktemp("cli") / "pendulum", "--quick")
+
+
+def test_import_optinf_does_not_import_ray():
+    code = "import sys, optinf; assert 'ray' not in sys.modules; import optinf.ray; assert 'ray' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_quick_pendulum_imitation_equals_optinf_run(cluster, tmp_path, pendulum_cli):
+    summary = optinf.ray.run(PENDULUM, out=tmp_path / "ray", quick=True, progress=False)
+    assert summary["folder"] == str(tmp_path / "ray")
+    assert len(summary["jobs"]) == 6
+    assert_same_folder(pendulum_cli, tmp_path / "ray")
+    # The comparison can fail: a folder of another seed's job differs.
+    other = tmp_path / "other"
+    shutil.copytree(tmp_path / "ray", other)
+    shutil.copy(other / "models/options-3/seed-1.json", other / "models/options-3/seed-0.json")
+    with pytest.raises(AssertionError):
+        assert_same_folder(pendulum_cli, other)
+
+
+def test_quick_grid_worlds_equals_optinf_run(cluster, tmp_path, optinf_bin):
+    ray_folder = tmp_path / "ray"
+    optinf.ray.run(GRID, out=ray_folder, quick=True, progress=False)
+    assert len(list((ray_folder / "jobs").rglob("*.json"))) == 12
+    assert_same_folder(cli_run(optinf_bin, GRID, tmp_path / "cli", "--quick"), ray_folder)
+
+
+def test_one_worker_gives_the_folder_of_two(cluster, tmp_path, pendulum_cli):
+    # Each job asks for both CPUs: the tasks run one at a time.
+    optinf.ray.run(PENDULUM, out=tmp_path / "one", quick=True, progress=False, resources_per_job={"num_cpus": 2})
+    assert_same_folder(pendulum_cli, tmp_path / "one")
+
+
+def _kill_worker_once(marker, victim):
+    """A hook that ends its worker process (as a crash would) on the first try of job `victim`."""
+
+    def hook(job_id):
+        if job_id == victim and not os.path.exists(marker):
+            open(marker, "w").close()
+            os._exit(1)
+
+    return hook
+
+
+def test_a_killed_worker_is_retried_and_the_results_are_unchanged(cluster, tmp_path, pendulum_cli):
+    marker = tmp_path / "killed"
+    optinf.ray.run(
+        PENDULUM,
+        out=tmp_path / "ray",
+        quick=True,
+        progress=False,
+        _before_job=_kill_worker_once(str(marker), "options-3/seed-1"),
+    )
+    assert marker.exists()  # the worker did die in that job
+    assert_same_folder(pendulum_cli, tmp_path / "ray")
+
+
+def _data_sweep_spec(tmp_path, data_file):
+    """A small imitation experiment whose second variant reads its demonstrations from a file."""
+    spec = json.loads(PENDULUM.read_text())
+    spec.pop("quick")
+    spec.update(name="data-sweep", seeds=2, evaluation=dict(spec["evaluation"], rollouts=2))
+    spec["model"].update(options=2, em={"iterations": 5, "tolerance": 1e-6})
+    spec["data"] = {"type": "demonstrator", "episodes": 3}
+    spec["sweep"] = {
+        "name": "data",
+        "path": "/data",
+        "values": [{"type": "demonstrator", "episodes": 3}, {"type": "file", "path": str(data_file)}],
+        "labels": ["demonstrator", "file"],
+    }
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+def test_a_failed_job_is_reported_the_others_finish_and_a_resume_completes(cluster, tmp_path, optinf_bin):
+    data_file = tmp_path / "demos.json"
+    good = optinf.record_demonstrations({"type": "pendulum"}, episodes=3, seed=0)
+    good.save(data_file)
+    doc = json.loads(data_file.read_text())
+    doc["trajectories"][1]["actions"].pop()  # one action short: a data error in that file's jobs
+    data_file.write_text(json.dumps(doc))
+    spec = _data_sweep_spec(tmp_path, data_file)
+    out = tmp_path / "ray"
+    with pytest.raises(optinf.ray.JobsFailed) as failed:
+        optinf.ray.run(spec, out=out, progress=False)
+    err = failed.value
+    assert sorted(err.failures) == ["data-file/seed-0", "data-file/seed-1"]
+    for job_id, cause in err.failures.items():
+        assert isinstance(cause, optinf.DataError), cause
+        assert str(data_file) in str(cause)
+        assert f"job {job_id}" in str(err)
+    assert "2 of 4 jobs failed" in str(err) and err.folder == str(out)
+    # The other variant's jobs finished and are saved; the folder has no summary yet.
+    assert sorted(p.name for p in (out / "jobs/data-demonstrator").iterdir()) == ["seed-0.json", "seed-1.json"]
+    assert (out / "models/data-demonstrator/seed-1.json").is_file()
+    assert not (out / "summary.json").exists() and not (out / "jobs/data-file").exists()
+    # The cause fixed, a resume runs only the failed jobs and completes the folder.
+    good.save(data_file, overwrite=True)
+    kept = (out / "jobs/data-demonstrator/seed-0.json").read_bytes()
+    summary = optinf.ray.run(spec, out=out, resume=True, progress=False)
+    assert len(summary["jobs"]) == 4
+    assert (out / "jobs/data-demonstrator/seed-0.json").read_bytes() == kept
+    assert_same_folder(cli_run(optinf_bin, spec, tmp_path / "cli"), out)
+
+
+def test_a_plugin_missing_on_a_worker_names_the_worker_and_the_path(cluster, tmp_path, squashed_gaussian):
+    plugin = tmp_path / squashed_gaussian.name
+    shutil.copy(squashed_gaussian, plugin)
+    spec = json.loads((REPO / "experiments" / "pendulum-imitation-plugin.json").read_text())
+    spec["plugins"] = [str(plugin)]
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    driver = optinf._optinf.RawDriver(str(tmp_path / "spec.json"), str(tmp_path / "run"), True)
+    payload, job = driver.payload(), driver.pending()[0]
+    plugin.unlink()  # not on the workers
+    task = ray.remote(optinf.ray._work).options(max_retries=0)  # the task optinf.ray.run submits
+    with pytest.raises(ray.exceptions.RayTaskError) as failed:
+        ray.get(task.remote(payload, job, None))
+    cause = failed.value.cause
+    assert isinstance(cause, optinf.PluginError), cause
+    assert str(plugin) in str(cause) and socket.gethostname() in str(cause)
