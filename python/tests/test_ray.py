@@ -8,9 +8,12 @@ import os
 import pathlib
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 from conftest import REPO
@@ -83,11 +86,73 @@ def test_quick_pendulum_imitation_equals_optinf_run(cluster, tmp_path, pendulum_
         assert_same_folder(pendulum_cli, other)
 
 
-def test_quick_grid_worlds_equals_optinf_run(cluster, tmp_path, optinf_bin):
+@pytest.fixture(scope="module")
+def grid_cli(tmp_path_factory, optinf_bin):
+    """`optinf run --quick` of grid-worlds (12 RL jobs), the reference folder."""
+    return cli_run(optinf_bin, GRID, tmp_path_factory.mktemp("cli") / "grid", "--quick")
+
+
+def test_quick_grid_worlds_equals_optinf_run(cluster, tmp_path, grid_cli):
     ray_folder = tmp_path / "ray"
     optinf.ray.run(GRID, out=ray_folder, quick=True, progress=False)
     assert len(list((ray_folder / "jobs").rglob("*.json"))) == 12
-    assert_same_folder(cli_run(optinf_bin, GRID, tmp_path / "cli", "--quick"), ray_folder)
+    assert_same_folder(grid_cli, ray_folder)
+
+
+def _stall_all_but(quick_job):
+    """A hook that holds every job but `quick_job` for a minute before it starts."""
+
+    def hook(job_id):
+        # Short sleeps: Ray's cancel raises KeyboardInterrupt between them, as it does in a
+        # job between iterations (a single long sleep would not see it).
+        for _ in range(1200 if job_id != quick_job else 0):
+            time.sleep(0.05)
+
+    return hook
+
+
+def _wait_for_free_cpus(since, seconds):
+    while ray.available_resources().get("CPU", 0) < 2:
+        assert time.monotonic() - since < seconds, ray.available_resources()
+        time.sleep(0.1)
+
+
+def test_ctrl_c_cancels_the_tasks_and_leaves_a_folder_to_resume(cluster, tmp_path, pendulum_cli):
+    out = tmp_path / "ray"
+
+    def interrupt_after_the_first_record():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list((out / "jobs").rglob("*.json")):
+            time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    timer = threading.Thread(target=interrupt_after_the_first_record, daemon=True)
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        optinf.ray.run(PENDULUM, out=out, quick=True, progress=False, _before_job=_stall_all_but("options-3/seed-0"))
+    interrupted = time.monotonic()
+    timer.join()
+    assert [p.name for p in (out / "jobs").rglob("*.json")] == ["seed-0.json"]
+    assert not (out / "summary.json").exists()
+    # The outstanding tasks are cancelled: the CPUs are free long before the stalled jobs end.
+    _wait_for_free_cpus(interrupted, 15)
+    optinf.ray.run(PENDULUM, out=out, quick=True, resume=True, progress=False)
+    assert_same_folder(pendulum_cli, out)
+
+
+def test_a_cancelled_task_stops_its_job_between_iterations(cluster, tmp_path):
+    spec = json.loads(PENDULUM.read_text())
+    spec["model"]["em"] = {"iterations": 1000000, "tolerance": 0.0}  # hours, unless stopped
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    driver = optinf._optinf.RawDriver(str(tmp_path / "spec.json"), str(tmp_path / "run"), True)
+    task = ray.remote(optinf.ray._work).options(max_retries=0)
+    ref = task.remote(driver.payload(), "options-3/seed-0", None)
+    time.sleep(2)  # the job is in its EM loop
+    cancelled = time.monotonic()
+    ray.cancel(ref)
+    with pytest.raises((ray.exceptions.TaskCancelledError, ray.exceptions.RayTaskError)):
+        ray.get(ref, timeout=30)
+    _wait_for_free_cpus(cancelled, 15)
 
 
 def test_one_worker_gives_the_folder_of_two(cluster, tmp_path, pendulum_cli):
