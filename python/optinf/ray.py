@@ -88,10 +88,12 @@ def run(
     """Runs the experiment spec at ``spec_path`` on a Ray cluster into a run folder and gives
     its summary (``summary.json``) with the folder under ``"folder"``, as :func:`optinf.run`.
 
-    ``address``: the cluster to connect to (``"auto"``, ``"ray://host:10001"``, ``"host:6379"``);
-    ``None`` uses the cluster this process is already connected to (``ray.init`` was called)
-    or else starts a local one for the run. ``out``: the run folder on the driver's disk
-    (default ``runs/<name>-<timestamp>``); ``force`` reuses an existing one. ``quick``: apply the
+    ``address``: the cluster to connect to (``"auto"``, ``"host:6379"``, ``"ray://host:10001"``);
+    ``None`` is Ray's default (``RAY_ADDRESS`` when set, else a local cluster started for the
+    run and stopped after it). A process already connected to a cluster (``ray.init`` was
+    called) runs on that one, whatever ``address`` says, and stays connected. ``out``: the run
+    folder on the driver's disk (default ``runs/<name>-<timestamp>``); ``force`` reuses an
+    existing one. ``quick``: apply the
     spec's quick patch. ``resources_per_job``: the Ray resources of each job's task, as
     ``ray.remote`` takes them (default ``{"num_cpus": 1}``; e.g. ``{"num_cpus": 2,
     "memory": 2**30}`` or ``{"resources": {"big": 1}}``). ``resume``: continue the run in ``out``,
@@ -161,7 +163,7 @@ def _run_pending(
     say: Callable[[str], None],
 ) -> dict[str, BaseException]:
     """Submits one task per pending job and saves each record as it arrives; gives the failed
-    jobs' exceptions. On Ctrl-C, cancels the outstanding tasks."""
+    jobs' exceptions. On Ctrl-C (or any error of the driver's), cancels the outstanding tasks."""
     if not pending:
         return {}
     options = dict(resources_per_job or {"num_cpus": 1})
@@ -186,7 +188,7 @@ def _run_pending(
                 for warning in driver.save(job_id, record):
                     say(f"warning (job {job_id}): {warning}")
                 say(f"job {job_id} done ({done}/{total})")
-    except KeyboardInterrupt:
+    except BaseException:  # Ctrl-C, or a record the driver could not save: stop the rest
         for ref in outstanding:
             ray.cancel(ref)
         raise

@@ -68,7 +68,7 @@ impl RawDriver {
             let made = py.detach(|| -> Result<RawDriver, Error> {
                 let experiment = Experiment::from_file(&spec)?;
                 let prepared = experiment.prepare(quick, &plugins)?;
-                let payload = payload(&prepared)?;
+                let payload = payload(&prepared, &spec.display().to_string())?;
                 let folder = RunDriver::start(&prepared, &options)?.root().to_path_buf();
                 Ok(RawDriver {
                     prepared,
@@ -159,10 +159,11 @@ impl RawDriver {
     }
 }
 
-/// The payload of a prepared experiment: its spec's JSON and the text of its data files (those
-/// the driver can read; a job of a file it could not read reads it on the worker, and fails
-/// there with the same message as on one machine).
-fn payload(prepared: &Prepared) -> Result<String, Error> {
+/// The payload of a prepared experiment: its spec's JSON, the name of its file (`place`, as
+/// errors name it) and the text of its data files (those the driver can read; a job of a file it
+/// could not read reads it on the worker, and fails there with the same message as on one
+/// machine).
+fn payload(prepared: &Prepared, place: &str) -> Result<String, Error> {
     let mut data = serde_json::Map::new();
     for path in prepared.data_paths() {
         if let Ok(text) = std::fs::read_to_string(&path) {
@@ -173,7 +174,7 @@ fn payload(prepared: &Prepared) -> Result<String, Error> {
         "format": PAYLOAD_FORMAT,
         "version": env!("CARGO_PKG_VERSION"),
         "spec": prepared.value,
-        "place": prepared.spec.name,
+        "place": place,
         "data": data,
     })
     .to_string())

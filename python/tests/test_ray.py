@@ -235,17 +235,24 @@ def test_a_failed_job_is_reported_the_others_finish_and_a_resume_completes(clust
 
 
 def test_a_plugin_missing_on_a_worker_names_the_worker_and_the_path(cluster, tmp_path, squashed_gaussian):
-    plugin = tmp_path / squashed_gaussian.name
-    shutil.copy(squashed_gaussian, plugin)
     spec = json.loads((REPO / "experiments" / "pendulum-imitation-plugin.json").read_text())
-    spec["plugins"] = [str(plugin)]
+    spec["plugins"] = [str(squashed_gaussian)]
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     driver = optinf._optinf.RawDriver(str(tmp_path / "spec.json"), str(tmp_path / "run"), True)
-    payload, job = driver.payload(), driver.pending()[0]
-    plugin.unlink()  # not on the workers
+    job = driver.pending()[0]
+    # The same payload, as a worker on which the library lives elsewhere receives it. (The
+    # driver keeps the real path: a plugin name stays bound to the path it was first loaded from
+    # in this process.)
+    missing = tmp_path / "not-installed" / squashed_gaussian.name
+    payload = json.loads(driver.payload())
+    assert payload["spec"]["plugins"] == [str(squashed_gaussian.resolve())]
+    payload["spec"]["plugins"] = [str(missing)]
     task = ray.remote(optinf.ray._work).options(max_retries=0)  # the task optinf.ray.run submits
     with pytest.raises(ray.exceptions.RayTaskError) as failed:
-        ray.get(task.remote(payload, job, None))
+        ray.get(task.remote(json.dumps(payload), job, None))
     cause = failed.value.cause
     assert isinstance(cause, optinf.PluginError), cause
-    assert str(plugin) in str(cause) and socket.gethostname() in str(cause)
+    assert str(missing) in str(cause) and socket.gethostname() in str(cause)
+    # With the library where the payload names it, the same task runs the job.
+    record = json.loads(ray.get(task.remote(driver.payload(), job, None)))
+    assert record["kind"] == "imitation" and record["model"]["sub_policy"][0]["type"] == "bounded/squashed_gaussian"
