@@ -354,11 +354,11 @@ pub fn check_features(place: &str, phi: &DMatrix<f64>, expected: usize) -> Resul
     if phi.nrows() == 0 {
         return Err(Error::input(place, "empty batch: give at least one row"));
     }
-    // v − v is 0 for a finite v and NaN for NaN or ±∞, so the sum is finite exactly when every
+    // 0·v is ±0 for a finite v and NaN for NaN or ±∞, so the sum is 0 exactly when every
     // feature is: a branch-free pass the compiler vectorises (this runs at every M-step), and
     // the position is searched only when it fails.
     let values = phi.as_slice();
-    let all_finite = values.iter().fold(0.0, |acc, v| acc + (v - v)) == 0.0;
+    let all_finite = values.iter().fold(0.0, |acc, v| acc + 0.0 * v) == 0.0;
     if let Some(i) = (!all_finite)
         .then(|| values.iter().position(|v| !v.is_finite()))
         .flatten()
@@ -373,4 +373,26 @@ pub fn check_features(place: &str, phi: &DMatrix<f64>, expected: usize) -> Resul
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_features_names_the_first_value_that_is_not_finite() {
+        let phi = DMatrix::from_row_slice(3, 2, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert!(check_features("f", &phi, 2).is_ok());
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut m = phi.clone();
+            m[(2, 0)] = bad;
+            m[(1, 1)] = bad;
+            let e = check_features("f", &m, 2).unwrap_err().to_string();
+            // Column-major order: column 0's row 2 comes before column 1's row 1.
+            assert!(e.contains("feature row 2, column 0"), "{e}");
+        }
+        // Huge finite values pass (0·v is still 0).
+        let big = DMatrix::from_element(2, 2, f64::MAX);
+        assert!(check_features("f", &big, 2).is_ok());
+    }
 }
