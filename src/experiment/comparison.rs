@@ -106,6 +106,19 @@ pub fn window_mean(steps: &[usize], e: usize) -> f64 {
     steps[begin..end].iter().sum::<usize>() as f64 / (end - begin) as f64
 }
 
+/// The window mean of the episode in progress when `x` environment steps have been used (the
+/// first episode whose cumulative steps reach `x`; the last episode past the end).
+pub fn window_mean_at_step(steps: &[usize], x: f64) -> f64 {
+    let mut used = 0usize;
+    for (e, s) in steps.iter().enumerate() {
+        used += s;
+        if used as f64 >= x {
+            return window_mean(steps, e + 1);
+        }
+    }
+    window_mean(steps, steps.len())
+}
+
 /// One method on one map, aggregated over seeds.
 #[derive(Debug, Clone, Serialize)]
 pub struct MethodSummary {
@@ -119,6 +132,14 @@ pub struct MethodSummary {
     pub at: Vec<(usize, Spread)>,
     /// Per seed: the first episode whose window mean is within 1.25× the optimal steps.
     pub first_within_target: Vec<Option<usize>>,
+    /// The first episode within 1.25× over seeds, a seed that never got there counting the
+    /// episodes run (a censored value, so the mean is a lower bound when some seed failed).
+    pub first_within_target_censored: Spread,
+    /// The area under the steps-to-goal curve over seeds, per episode: the mean steps to goal
+    /// over all episodes, which is also the environment steps used divided by the episodes.
+    pub mean_steps_per_episode: Spread,
+    /// Environment steps used (the sum of the steps to goal of every episode), over seeds.
+    pub environment_steps: Spread,
     /// Options the baseline discovered (per seed: count).
     pub options_per_seed: Vec<usize>,
     /// Wall time of the method's jobs (sum over seeds).
@@ -155,6 +176,22 @@ pub fn summarize(
                     .find(|e| window_mean(&j.steps, *e) <= reinforcement::TARGET_FACTOR * o)
             })
         })
+        .collect::<Vec<Option<usize>>>();
+    let first_within_target_censored = Spread::of(
+        &jobs
+            .iter()
+            .zip(&first_within_target)
+            .map(|(j, f)| f.unwrap_or(j.steps.len()) as f64)
+            .collect::<Vec<_>>(),
+    );
+    let used: Vec<f64> = jobs
+        .iter()
+        .map(|j| j.steps.iter().sum::<usize>() as f64)
+        .collect();
+    let per_episode: Vec<f64> = jobs
+        .iter()
+        .zip(&used)
+        .map(|(j, u)| u / j.steps.len().max(1) as f64)
         .collect();
     MethodSummary {
         variant: variant.to_string(),
@@ -162,6 +199,9 @@ pub fn summarize(
         seeds: jobs.len(),
         at,
         first_within_target,
+        first_within_target_censored,
+        mean_steps_per_episode: Spread::of(&per_episode),
+        environment_steps: Spread::of(&used),
         options_per_seed: jobs.iter().map(|j| j.options.len()).collect(),
         seconds: jobs.iter().map(|j| j.seconds).sum(),
     }
@@ -185,10 +225,23 @@ pub fn metric_lines(job: &ComparisonJob) -> Vec<Value> {
     })]
 }
 
-/// The Markdown tables: one per map, methods as rows, checkpoints as columns.
+/// The standard error of a spread over `n` values (0 for one value).
+pub fn standard_error(s: &Spread, n: usize) -> f64 {
+    if n > 1 {
+        s.std / (n as f64).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// The Markdown tables: one per map, methods as rows, checkpoints as columns, then the area
+/// under the steps-to-goal curve and the first episode within 1.25× of the optimum.
 pub fn markdown(summaries: &[MethodSummary], optimal: &[(String, Option<f64>)]) -> String {
     let mut s = format!(
-        "Steps to goal: mean ± std over seeds of the mean of the {WINDOW} episodes ending at each episode count.\n\n"
+        "Steps to goal: mean ± standard error over seeds of the mean of the {WINDOW} episodes ending at each episode count. \
+         AUC / episode: the mean steps to goal over all episodes (the environment steps used ÷ the episodes), mean ± s.e. \
+         First within 1.25×: the first episode whose {WINDOW}-episode mean is within 1.25× of the optimal expected steps; \
+         mean ± s.e. over seeds, a seed that never got there counting the episodes run (so a lower bound), and how many seeds got there.\n\n"
     );
     let mut variants: Vec<&str> = Vec::new();
     for m in summaries {
@@ -208,23 +261,38 @@ pub fn markdown(summaries: &[MethodSummary], optimal: &[(String, Option<f64>)]) 
         for (c, _) in &first.at {
             s.push_str(&format!(" ep {c} |"));
         }
-        s.push_str(" first episode within 1.25× (per seed) | options found (per seed) |\n|---|");
+        s.push_str(" AUC / episode | first within 1.25× | seeds within 1.25× | first episode within 1.25× (per seed) | options found (per seed) |\n|---|");
         for _ in &first.at {
             s.push_str("---|");
         }
-        s.push_str("---|---|\n");
+        s.push_str("---|---|---|---|---|\n");
         for m in rows {
             s.push_str(&format!("| {} |", m.method));
             for (_, sp) in &m.at {
-                s.push_str(&format!(" {:.0} ± {:.0} |", sp.mean, sp.std));
+                s.push_str(&format!(
+                    " {:.0} ± {:.0} |",
+                    sp.mean,
+                    standard_error(sp, m.seeds)
+                ));
             }
             let first: Vec<String> = m
                 .first_within_target
                 .iter()
                 .map(|f| f.map_or("–".into(), |e| e.to_string()))
                 .collect();
+            let reached = m.first_within_target.iter().flatten().count();
             let opts: Vec<String> = m.options_per_seed.iter().map(|n| n.to_string()).collect();
-            s.push_str(&format!(" {} | {} |\n", first.join(" "), opts.join(" ")));
+            s.push_str(&format!(
+                " {:.1} ± {:.1} | {}{:.0} ± {:.0} | {reached}/{} | {} | {} |\n",
+                m.mean_steps_per_episode.mean,
+                standard_error(&m.mean_steps_per_episode, m.seeds),
+                if reached < m.seeds { "≥ " } else { "" },
+                m.first_within_target_censored.mean,
+                standard_error(&m.first_within_target_censored, m.seeds),
+                m.seeds,
+                first.join(" "),
+                opts.join(" ")
+            ));
         }
         s.push('\n');
     }
@@ -252,4 +320,60 @@ pub fn check(registry: &Registry, spec: &ExperimentSpec) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job(seed: u64, steps: Vec<usize>) -> ComparisonJob {
+        ComparisonJob {
+            variant: "map".into(),
+            method: "m".into(),
+            seed,
+            steps,
+            options: Vec::new(),
+            seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_area_and_the_first_episode_within_target_are_per_seed_then_over_seeds() {
+        // Seed 0 reaches 10 steps at episode 10 of 20; seed 1 never comes within 1.25 × 10.
+        let fast = job(0, vec![10; 20]);
+        let slow = job(1, vec![500; 20]);
+        let jobs = [&fast, &slow];
+        let m = summarize("map", "m", &jobs, &[10, 20], Some(10.0));
+        assert_eq!(m.first_within_target, vec![Some(10), None]);
+        // The seed that never got there counts the 20 episodes it ran.
+        assert_eq!(m.first_within_target_censored.mean, 15.0);
+        assert_eq!(m.mean_steps_per_episode.mean, 255.0);
+        assert_eq!(m.environment_steps.mean, 0.5 * (200.0 + 10_000.0));
+        let md = markdown(&[m], &[("map".into(), Some(10.0))]);
+        // The standard error of {10, 500} is 245: std 346.48 / sqrt 2.
+        assert!(
+            md.contains("| m | 255 ± 245 | 255 ± 245 | 255.0 ± 245.0 | ≥ 15 ± 5 | 1/2 | 10 – |"),
+            "{md}"
+        );
+    }
+
+    #[test]
+    fn the_curve_against_steps_takes_the_episode_in_progress() {
+        // Episodes of 100, 100, then twenty of 1 step: by step 150 the second episode runs.
+        let mut steps = vec![100, 100];
+        steps.extend([1; 20]);
+        assert_eq!(window_mean_at_step(&steps, 50.0), 100.0);
+        assert_eq!(window_mean_at_step(&steps, 150.0), 100.0);
+        assert_eq!(window_mean_at_step(&steps, 201.0), 67.0);
+        // Past the end: the last window (ten 1-step episodes).
+        assert_eq!(window_mean_at_step(&steps, 1e9), 1.0);
+    }
+
+    #[test]
+    fn the_standard_error_of_one_seed_is_zero() {
+        let s = Spread::of(&[3.0]);
+        assert_eq!(standard_error(&s, 1), 0.0);
+        let s = Spread::of(&[1.0, 3.0, 5.0, 7.0]);
+        assert!((standard_error(&s, 4) - s.std / 2.0).abs() < 1e-12);
+    }
 }

@@ -230,26 +230,35 @@ pub fn summarize_rl(variant: &str, jobs: &[&RlJobSummary]) -> RlVariantSummary {
     }
 }
 
-/// A Markdown table of a reinforcement experiment.
+/// A Markdown table of a reinforcement experiment. The grid-world columns (steps to goal, the
+/// optimum, the 1.25× target) appear only when some variant has a known optimum, so that a
+/// pendulum run's table holds the return, the reward per step and the success rate alone.
 pub fn markdown_rl(variants: &[RlVariantSummary], jobs: &[RlJobSummary]) -> String {
-    let mut s = String::from(
-        "| variant | seeds | final steps to goal | optimal | within 1.25× | first iteration within 1.25× (per seed) | final return | reward / step | success |\n|---|---|---|---|---|---|---|---|---|\n",
-    );
+    let grid = variants.iter().any(|v| v.optimal_steps.is_some());
+    let mut s = String::from(if grid {
+        "| variant | seeds | final steps to goal | optimal | within 1.25× | first iteration within 1.25× (per seed) | final return | reward / step | success |\n|---|---|---|---|---|---|---|---|---|\n"
+    } else {
+        "| variant | seeds | final return | reward / step | success |\n|---|---|---|---|---|\n"
+    });
     for v in variants {
         let reached: Vec<String> = v
             .reached_target_at
             .iter()
             .map(|r| r.map_or("–".into(), |i| i.to_string()))
             .collect();
+        s.push_str(&format!("| {} | {} |", v.variant, v.seeds));
+        if grid {
+            s.push_str(&format!(
+                " {:.1} ± {:.1} | {} | {} | {} |",
+                v.final_steps_to_goal.mean,
+                v.final_steps_to_goal.std,
+                v.optimal_steps.map_or("–".into(), |o| format!("{o:.2}")),
+                v.seeds_within_target,
+                reached.join(" "),
+            ));
+        }
         s.push_str(&format!(
-            "| {} | {} | {:.1} ± {:.1} | {} | {} | {} | {:.1} ± {:.1} | {:.3} ± {:.3} | {} |\n",
-            v.variant,
-            v.seeds,
-            v.final_steps_to_goal.mean,
-            v.final_steps_to_goal.std,
-            v.optimal_steps.map_or("–".into(), |o| format!("{o:.2}")),
-            v.seeds_within_target,
-            reached.join(" "),
+            " {:.1} ± {:.1} | {:.3} ± {:.3} | {} |\n",
             v.final_return.mean,
             v.final_return.std,
             v.final_reward_per_step.mean,
@@ -257,15 +266,26 @@ pub fn markdown_rl(variants: &[RlVariantSummary], jobs: &[RlJobSummary]) -> Stri
             pct(&v.success_rate),
         ));
     }
-    s.push_str("\n## Per seed\n\n| variant | seed | final steps to goal | first iteration within 1.25× | last training return | rollout option usage | success |\n|---|---|---|---|---|---|---|\n");
+    s.push_str(if grid {
+        "\n## Per seed\n\n| variant | seed | final steps to goal | first iteration within 1.25× | last training return | rollout option usage | success |\n|---|---|---|---|---|---|---|\n"
+    } else {
+        "\n## Per seed\n\n| variant | seed | last training return | reward / step | rollout option usage | success |\n|---|---|---|---|---|---|\n"
+    });
     for j in jobs {
+        s.push_str(&format!("| {} | {} |", j.variant, j.seed));
+        if grid {
+            s.push_str(&format!(
+                " {:.1} | {} |",
+                j.final_steps_to_goal,
+                j.reached_target_at.map_or("–".into(), |i| i.to_string()),
+            ));
+        }
+        s.push_str(&format!(" {:.1} |", j.last_training_return));
+        if !grid {
+            s.push_str(&format!(" {:.3} |", j.evaluation.average_reward));
+        }
         s.push_str(&format!(
-            "| {} | {} | {:.1} | {} | {:.1} | {} | {} |\n",
-            j.variant,
-            j.seed,
-            j.final_steps_to_goal,
-            j.reached_target_at.map_or("–".into(), |i| i.to_string()),
-            j.last_training_return,
+            " {} | {} |\n",
             j.evaluation
                 .option_usage
                 .iter()
@@ -278,4 +298,73 @@ pub fn markdown_rl(variants: &[RlVariantSummary], jobs: &[RlJobSummary]) -> Stri
         ));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::evaluate::Evaluation;
+
+    fn job(optimal: Option<f64>) -> RlJobSummary {
+        RlJobSummary {
+            variant: "v".into(),
+            seed: 3,
+            evaluation: Evaluation {
+                rollouts: 10,
+                success_rate: Some(0.5),
+                average_reward: -0.25,
+                average_return: -25.0,
+                steps_to_goal: 100.0,
+                option_usage: vec![0.75, 0.25],
+                ..Evaluation::default()
+            },
+            final_steps_to_goal: 100.0,
+            optimal_steps: optimal,
+            reached_target_at: None,
+            last_training_return: -30.0,
+            seconds: 1.0,
+        }
+    }
+
+    fn table(optimal: Option<f64>) -> String {
+        let jobs = vec![job(optimal)];
+        let refs: Vec<&RlJobSummary> = jobs.iter().collect();
+        markdown_rl(&[summarize_rl("v", &refs)], &jobs)
+    }
+
+    #[test]
+    fn the_pendulum_table_has_no_grid_world_columns() {
+        let s = table(None);
+        assert!(!s.contains("steps to goal"), "{s}");
+        assert!(!s.contains("optimal"), "{s}");
+        assert!(!s.contains("1.25×"), "{s}");
+        assert!(s.contains("| variant | seeds | final return | reward / step | success |"));
+        // The per-seed row keeps the reward per step, the option usage and the success.
+        assert!(
+            s.contains("| v | 3 | -30.0 | -0.250 | 0.75 0.25 | 0.50 |"),
+            "{s}"
+        );
+        // Every row has as many cells as its header.
+        for block in s.split("\n\n") {
+            let rows: Vec<&str> = block.lines().filter(|l| l.starts_with('|')).collect();
+            if let Some(h) = rows.first() {
+                let n = h.matches('|').count();
+                assert!(rows.iter().all(|r| r.matches('|').count() == n), "{block}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_grid_world_table_keeps_steps_to_goal_and_the_optimum() {
+        let s = table(Some(40.0));
+        assert!(
+            s.contains("| final steps to goal | optimal | within 1.25× |"),
+            "{s}"
+        );
+        assert!(s.contains("| v | 1 | 100.0 ± 0.0 | 40.00 | 0 | – |"), "{s}");
+        assert!(
+            s.contains("| v | 3 | 100.0 | – | -30.0 | 0.75 0.25 | 0.50 |"),
+            "{s}"
+        );
+    }
 }

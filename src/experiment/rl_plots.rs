@@ -1,4 +1,4 @@
-//! Plots of a reinforcement run: learning curves (mean ± std over seeds, one line per variant:
+//! Plots of a reinforcement run: learning curves (mean ± standard error over seeds, one line per variant:
 //! the paper's Figs. 5 a/c/e, 6, 7 and 8a) and, for grid worlds, the learned options over the map
 //! with an evaluation episode (Fig. 5 b/d/f).
 
@@ -49,7 +49,8 @@ fn curves(folder: &RunFolder, metric: &str) -> Result<(Vec<String>, Curves)> {
     Ok((order, out))
 }
 
-/// `plots/<metric>`: the training episodes' metric per iteration, mean ± std over seeds.
+/// `plots/<metric>`: the training episodes' metric per iteration, mean ± standard error over
+/// seeds.
 pub fn learning_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for (metric, label) in [
@@ -67,14 +68,19 @@ pub fn learning_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
         let mut series = Vec::new();
         let mut all = Vec::new();
         for (i, variant) in order.iter().enumerate() {
-            let pts: Vec<(f64, Spread)> = data[variant]
+            // (iteration, mean, standard error over seeds)
+            let pts: Vec<(f64, f64, f64)> = data[variant]
                 .iter()
-                .map(|(it, v)| (*it as f64, Spread::of(v)))
+                .map(|(it, v)| {
+                    let s = Spread::of(v);
+                    let se = super::comparison::standard_error(&s, v.len());
+                    (*it as f64, s.mean, se)
+                })
                 .collect();
             let c = palette(i);
-            let mean: Vec<(f64, f64)> = pts.iter().map(|(x, s)| (*x, s.mean)).collect();
-            let lo: Vec<(f64, f64)> = pts.iter().map(|(x, s)| (*x, s.mean - s.std)).collect();
-            let hi: Vec<(f64, f64)> = pts.iter().map(|(x, s)| (*x, s.mean + s.std)).collect();
+            let mean: Vec<(f64, f64)> = pts.iter().map(|(x, m, _)| (*x, *m)).collect();
+            let lo: Vec<(f64, f64)> = pts.iter().map(|(x, m, se)| (*x, m - se)).collect();
+            let hi: Vec<(f64, f64)> = pts.iter().map(|(x, m, se)| (*x, m + se)).collect();
             all.extend(lo.iter().chain(&hi).copied());
             for band in [lo, hi] {
                 series.push(Series {
@@ -93,7 +99,7 @@ pub fn learning_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
         }
         let panel = Panel {
             frame: Frame {
-                title: format!("{label}: mean ± std over seeds"),
+                title: format!("{label}: mean ± s.e. over seeds"),
                 x_label: "iteration".into(),
                 y_label: label.into(),
                 x: padded_range(all.iter().map(|p| p.0)),
@@ -232,8 +238,9 @@ pub fn grid_options(
 /// Per method (in order of appearance): every seed's steps to goal.
 type MethodRuns = Vec<(String, Vec<Vec<usize>>)>;
 
-/// `plots/compare-<map>`: steps to goal over episodes (the mean of a 10-episode window, log10
-/// scale), mean ± std over seeds, one line per method (Fig. 5 a, c, e).
+/// `plots/compare-<map>` and `plots/compare-<map>-steps`: steps to goal (the mean of a
+/// 10-episode window, log10 scale), mean ± standard error over seeds, one line per method,
+/// against episodes (Fig. 5 a, c, e) and against the environment steps used so far.
 pub fn comparison_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     let path = folder.path("metrics.jsonl");
     let text = read_text(&path)?;
@@ -264,60 +271,93 @@ pub fn comparison_curves(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     }
     let mut files = Vec::new();
     for (variant, methods) in data {
-        let mut series = Vec::new();
-        let mut all = Vec::new();
-        for (i, (method, runs)) in methods.iter().enumerate() {
+        for against_steps in [false, true] {
+            let panel = comparison_panel(&variant, &methods, against_steps);
+            let name = if against_steps {
+                format!("plots/compare-{variant}-steps")
+            } else {
+                format!("plots/compare-{variant}")
+            };
+            files.extend(draw(
+                &folder.path(&name),
+                &[panel],
+                (800, 500),
+                Overwrite::Replace,
+            )?);
+        }
+    }
+    Ok(files)
+}
+
+/// Points per curve against environment steps.
+const STEP_POINTS: usize = 200;
+
+fn comparison_panel(variant: &str, methods: &MethodRuns, against_steps: bool) -> Panel {
+    use super::comparison::{WINDOW, window_mean, window_mean_at_step};
+    let mut series = Vec::new();
+    let mut all = Vec::new();
+    for (i, (method, runs)) in methods.iter().enumerate() {
+        // The x values, each with every seed's window mean there.
+        let xs: Vec<(f64, Vec<f64>)> = if against_steps {
+            let total = runs
+                .iter()
+                .map(|r| r.iter().sum::<usize>())
+                .min()
+                .unwrap_or(0);
+            (1..=STEP_POINTS)
+                .map(|k| {
+                    let x = (k * total) as f64 / STEP_POINTS as f64;
+                    (x, runs.iter().map(|r| window_mean_at_step(r, x)).collect())
+                })
+                .collect()
+        } else {
             let n = runs.iter().map(Vec::len).min().unwrap_or(0);
-            let c = palette(i);
-            let mut mean = Vec::new();
-            let mut lo = Vec::new();
-            let mut hi = Vec::new();
-            for e in super::comparison::WINDOW..=n {
-                let vals: Vec<f64> = runs
-                    .iter()
-                    .map(|r| super::comparison::window_mean(r, e))
-                    .collect();
-                let s = Spread::of(&vals);
-                let x = e as f64;
-                mean.push((x, s.mean.max(1.0).log10()));
-                lo.push((x, (s.mean - s.std).max(0.5 * s.mean).max(1.0).log10()));
-                hi.push((x, (s.mean + s.std).max(1.0).log10()));
-            }
-            all.extend(lo.iter().chain(&hi).copied());
-            for band in [lo, hi] {
-                series.push(Series {
-                    label: String::new(),
-                    points: band,
-                    color: light(c, 0.65),
-                    markers: false,
-                });
-            }
+            (WINDOW..=n)
+                .map(|e| (e as f64, runs.iter().map(|r| window_mean(r, e)).collect()))
+                .collect()
+        };
+        let c = palette(i);
+        let mut mean = Vec::new();
+        let mut lo = Vec::new();
+        let mut hi = Vec::new();
+        for (x, vals) in xs {
+            let s = Spread::of(&vals);
+            let se = super::comparison::standard_error(&s, vals.len());
+            mean.push((x, s.mean.max(1.0).log10()));
+            lo.push((x, (s.mean - se).max(0.5 * s.mean).max(1.0).log10()));
+            hi.push((x, (s.mean + se).max(1.0).log10()));
+        }
+        all.extend(lo.iter().chain(&hi).copied());
+        for band in [lo, hi] {
             series.push(Series {
-                label: method.clone(),
-                points: mean,
-                color: c,
+                label: String::new(),
+                points: band,
+                color: light(c, 0.65),
                 markers: false,
             });
         }
-        let panel = Panel {
-            frame: Frame {
-                title: format!(
-                    "{variant}: steps to goal (mean of 10 episodes; mean ± std over seeds)"
-                ),
-                x_label: "episode".into(),
-                y_label: "log10 steps to goal".into(),
-                x: padded_range(all.iter().map(|p| p.0)),
-                y: padded_range(all.iter().map(|p| p.1)),
-            },
-            cells: Vec::new(),
-            series,
-        };
-        files.extend(draw(
-            &folder.path(&format!("plots/compare-{variant}")),
-            &[panel],
-            (800, 500),
-            Overwrite::Replace,
-        )?);
+        series.push(Series {
+            label: method.clone(),
+            points: mean,
+            color: c,
+            markers: false,
+        });
     }
-    Ok(files)
+    Panel {
+        frame: Frame {
+            title: format!(
+                "{variant}: steps to goal (mean of 10 episodes; mean ± s.e. over seeds)"
+            ),
+            x_label: if against_steps {
+                "environment steps".into()
+            } else {
+                "episode".into()
+            },
+            y_label: "log10 steps to goal".into(),
+            x: padded_range(all.iter().map(|p| p.0)),
+            y: padded_range(all.iter().map(|p| p.1)),
+        },
+        cells: Vec::new(),
+        series,
+    }
 }
