@@ -153,6 +153,8 @@ fn obstacle_sweeps_quick() {
         5,
     );
     grid_quick("experiments/obstacles-terminations.json", "obst-term", 2);
+    // Fig. 7b against stochasticity, quick: success probability 0.4 only, both termination kinds.
+    grid_quick("experiments/obstacles-stochasticity.json", "obst-stoch", 2);
 }
 
 /// Fig. 5 a: every method of the comparison runs; the cut methods, which learn fastest in the
@@ -172,7 +174,43 @@ fn compare_grid_quick() {
             assert!(last < 250.0, "{m}");
         }
     }
+    for m in methods {
+        // The area under the steps-to-goal curve per episode lies between the optimum and the
+        // 500-step cap of a proposed episode (a baseline's episodes may run to 10 000 steps).
+        let auc = m["mean_steps_per_episode"]["mean"].as_f64().unwrap();
+        assert!(auc > 10.0 && auc < 10_000.0, "{m}");
+        let used = m["environment_steps"]["mean"].as_f64().unwrap();
+        assert!((used - 200.0 * auc).abs() < 1e-6 * used, "{m}");
+    }
     assert!(out.join("plots/compare-map-two_rooms.png").is_file());
+    assert!(out.join("plots/compare-map-two_rooms-steps.png").is_file());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Fig. 5 on equal terms, quick: every method's episodes, the baselines' included, end at the
+/// paper's 500 steps, and every method runs the same number of episodes.
+#[test]
+fn compare_grid_equal_quick() {
+    let (out, summary) = run_quick("experiments/compare-grid-equal.json", "compare-equal");
+    assert_eq!(summary["methods"].as_array().unwrap().len(), 8, "{summary}");
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let mut jobs = 0;
+    for line in metrics.lines() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        if v["event"] != "episodes" {
+            continue;
+        }
+        jobs += 1;
+        let steps = v["steps_to_goal"].as_array().unwrap();
+        assert_eq!(steps.len(), 100, "{}", v["method"]);
+        let longest = steps.iter().map(|s| s.as_u64().unwrap()).max().unwrap();
+        assert!(
+            longest <= 500,
+            "{}: an episode of {longest} steps",
+            v["method"]
+        );
+    }
+    assert_eq!(jobs, 8);
     let _ = std::fs::remove_dir_all(&out);
 }
 
