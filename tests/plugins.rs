@@ -466,6 +466,7 @@ fn the_plugin_weighter_drives_the_rl_loop() {
         min_option_mass: 1e-3,
         evaluation_every: 0,
         evaluation_episodes: 20,
+        skip_unconverged: false,
     };
     let reports = run_rl(
         &mut model,

@@ -66,6 +66,12 @@ pub struct RlSettings {
     /// (no evaluation).
     #[serde(default)]
     pub evaluation_episodes: usize,
+    /// Keep the policy of an iteration whose weighter reports `converged` = 0 (a REPS or
+    /// HiREPS dual that stopped short of its bounds): such weights can leave the trust region
+    /// that ε defines (`docs/algorithms.md#rl-loop`). The iteration's diagnostics then carry
+    /// `skipped` = 1. Default false: every update is applied, as in the paper.
+    #[serde(default)]
+    pub skip_unconverged: bool,
 }
 
 fn one() -> usize {
@@ -440,9 +446,24 @@ pub fn run_rl_from(
         let weights = weighter
             .weights(&batch, model, &mut rng)
             .map_err(|e| at(e.within(format!("weighter `{}`", weighter.kind()))))?;
+        let skip = settings.skip_unconverged
+            && weights
+                .diagnostics
+                .get("converged")
+                .is_some_and(|c| *c == 0.0);
+        let mut diagnostics = weights.diagnostics.clone();
+        if skip {
+            diagnostics.insert("skipped".into(), 1.0);
+        }
         let before = model.snapshot();
-        let mut outcome = run_em(model, &batch, Some(&weights), &em, &mut Silent).map_err(at)?;
-        if settings.damping < 1.0 {
+        let update = EmSpec {
+            // A skipped update scores the batch (EM's initial E-step) and changes nothing.
+            iterations: if skip { 0 } else { em.iterations },
+            ..em.clone()
+        };
+        let mut outcome =
+            run_em(model, &batch, Some(&weights), &update, &mut Silent).map_err(at)?;
+        if settings.damping < 1.0 && !skip {
             let after = model.snapshot();
             model
                 .restore(&mix(&after, &before, settings.damping))
@@ -493,7 +514,7 @@ pub fn run_rl_from(
         let report = RlIteration {
             iteration: l + 1,
             training,
-            diagnostics: weights.diagnostics.clone(),
+            diagnostics,
             log_likelihood: outcome.log_likelihood(),
             evaluation,
             seconds: elapsed_before + start.elapsed().as_secs_f64(),

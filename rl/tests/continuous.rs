@@ -106,6 +106,7 @@ fn run(weighter: &str, options: usize) -> (f64, f64) {
         min_option_mass: 1e-3,
         evaluation_every: 0,
         evaluation_episodes: 20,
+        skip_unconverged: false,
     };
     let reports = run_rl(
         &mut model,

@@ -86,6 +86,22 @@ fn run_with(
     seed: u64,
     iterations: usize,
 ) -> Result<Vec<optinf_rl::rl_loop::RlIteration>> {
+    run_model(reg, sub_policy, w, seed, iterations, false).map(|(reports, _, _)| reports)
+}
+
+/// [`run_with`] with `skip_unconverged` set as given; also gives the initial and final model.
+fn run_model(
+    reg: &Registry,
+    sub_policy: &str,
+    w: &mut dyn Weighter,
+    seed: u64,
+    iterations: usize,
+    skip_unconverged: bool,
+) -> Result<(
+    Vec<optinf_rl::rl_loop::RlIteration>,
+    OptionModel,
+    OptionModel,
+)> {
     let env_spec = json!({"map_text": MAP, "steps": 100});
     let make_env = || {
         reg.build_environment(
@@ -112,6 +128,7 @@ fn run_with(
     )
     .unwrap();
     initialize(&mut model, None, &InitSpec::Perturb { scale: 0.5 }, seed).unwrap();
+    let initial = OptionModel::build(&model.to_spec(), reg, None, None).unwrap();
     let settings = RlSettings {
         iterations,
         episodes: 10,
@@ -121,10 +138,76 @@ fn run_with(
         min_option_mass: 1e-3,
         evaluation_every: 0,
         evaluation_episodes: 20,
+        skip_unconverged,
     };
-    run_rl(&mut model, &make_env, w, &settings, seed, &mut |_: &_| {
+    let reports = run_rl(&mut model, &make_env, w, &settings, seed, &mut |_: &_| {
         Ok(())
-    })
+    })?;
+    Ok((reports, initial, model))
+}
+
+/// The reward-to-go weights, reported as those of a dual that did not converge.
+#[derive(Debug)]
+struct Unconverged(RewardToGo);
+
+impl Weighter for Unconverged {
+    fn kind(&self) -> &str {
+        "unconverged"
+    }
+    fn weights(
+        &mut self,
+        batch: &Dataset,
+        m: &dyn ModelView,
+        rng: &mut dyn Rng,
+    ) -> Result<RlWeights> {
+        let mut w = self.0.weights(batch, m, rng)?;
+        w.diagnostics.insert("converged".into(), 0.0);
+        Ok(w)
+    }
+    fn to_spec(&self) -> Value {
+        json!({})
+    }
+}
+
+#[test]
+fn an_update_from_an_unconverged_dual_is_skipped_when_asked() {
+    let reg = registry();
+    let parameters = |m: &OptionModel| m.snapshot();
+    let (reports, initial, last) = run_model(
+        &reg,
+        "categorical",
+        &mut Unconverged(RewardToGo { beta: 5.0 }),
+        5,
+        3,
+        true,
+    )
+    .unwrap();
+    assert!(
+        reports
+            .iter()
+            .all(|r| r.diagnostics.get("skipped") == Some(&1.0))
+    );
+    assert_eq!(
+        parameters(&last),
+        parameters(&initial),
+        "a skipped update changed the policy"
+    );
+    // Without the setting the same weights are applied.
+    let (reports, initial, last) = run_model(
+        &reg,
+        "categorical",
+        &mut Unconverged(RewardToGo { beta: 5.0 }),
+        5,
+        3,
+        false,
+    )
+    .unwrap();
+    assert!(
+        reports
+            .iter()
+            .all(|r| !r.diagnostics.contains_key("skipped"))
+    );
+    assert_ne!(parameters(&last), parameters(&initial));
 }
 
 #[test]

@@ -12,8 +12,14 @@ use serde_json::Value;
 use super::folder::RunFolder;
 use crate::plots::{Frame, Panel, Series, draw, padded_range, palette};
 
-/// Per variant, per seed: the candidates' (K, BIC, held-out log-likelihood).
-type Tables = BTreeMap<String, BTreeMap<u64, Vec<(f64, f64, Option<f64>)>>>;
+/// One candidate: (K, BIC, held-out log-likelihood).
+type Row = (f64, f64, Option<f64>);
+
+/// Which value of a candidate a panel plots.
+type Pick<'a> = &'a dyn Fn(&Row) -> Option<f64>;
+
+/// Per variant, per seed: the candidates.
+type Tables = BTreeMap<String, BTreeMap<u64, Vec<Row>>>;
 
 /// The candidate tables of the models in `models/<variant>/seed-<n>.json`.
 fn tables(folder: &RunFolder) -> Result<Tables> {
@@ -62,35 +68,34 @@ fn tables(folder: &RunFolder) -> Result<Tables> {
 pub fn criterion(folder: &RunFolder) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for (variant, seeds) in tables(folder)? {
-        let panel =
-            |title: &str, y_label: &str, pick: &dyn Fn(&(f64, f64, Option<f64>)) -> Option<f64>| {
-                let series: Vec<Series> = seeds
-                    .iter()
-                    .enumerate()
-                    .map(|(i, (seed, rows))| Series {
-                        label: if seeds.len() <= 10 {
-                            format!("seed {seed}")
-                        } else {
-                            String::new()
-                        },
-                        points: rows.iter().filter_map(|r| Some((r.0, pick(r)?))).collect(),
-                        color: palette(i),
-                        markers: false,
-                    })
-                    .collect();
-                let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.points.clone()).collect();
-                Panel {
-                    frame: Frame {
-                        title: format!("{title} ({variant})"),
-                        x_label: "options K".into(),
-                        y_label: y_label.into(),
-                        x: padded_range(all.iter().map(|p| p.0)),
-                        y: padded_range(all.iter().map(|p| p.1)),
+        let panel = |title: &str, y_label: &str, pick: Pick<'_>| {
+            let series: Vec<Series> = seeds
+                .iter()
+                .enumerate()
+                .map(|(i, (seed, rows))| Series {
+                    label: if seeds.len() <= 10 {
+                        format!("seed {seed}")
+                    } else {
+                        String::new()
                     },
-                    cells: Vec::new(),
-                    series,
-                }
-            };
+                    points: rows.iter().filter_map(|r| Some((r.0, pick(r)?))).collect(),
+                    color: palette(i),
+                    markers: false,
+                })
+                .collect();
+            let all: Vec<(f64, f64)> = series.iter().flat_map(|s| s.points.clone()).collect();
+            Panel {
+                frame: Frame {
+                    title: format!("{title} ({variant})"),
+                    x_label: "options K".into(),
+                    y_label: y_label.into(),
+                    x: padded_range(all.iter().map(|p| p.0)),
+                    y: padded_range(all.iter().map(|p| p.1)),
+                },
+                cells: Vec::new(),
+                series,
+            }
+        };
         let bic = panel("BIC (lower is better)", "BIC", &|r| Some(r.1));
         let held_out = panel(
             "held-out log-likelihood (higher is better)",
