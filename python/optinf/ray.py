@@ -105,8 +105,7 @@ def run(
     One task per pending job; each record is saved as it arrives. A job that fails is reported
     and the others finish; then :class:`JobsFailed` names every failed job with its message,
     and ``resume=True`` after fixing the cause runs only those. Ctrl-C cancels the outstanding
-    tasks (a task still running 5 s later has its worker stopped) and raises
-    ``KeyboardInterrupt``, leaving a folder to resume. An RL job runs on its
+    tasks and raises ``KeyboardInterrupt``, leaving a folder to resume. An RL job runs on its
     worker without a checkpoint file: a retried or resumed RL job starts again from its first
     iteration (``optinf run --resume`` continues one from its last iteration instead).
     """
@@ -190,13 +189,7 @@ def _run_pending(
                     say(f"warning (job {job_id}): {warning}")
                 say(f"job {job_id} done ({done}/{total})")
     except BaseException:  # Ctrl-C, or a record the driver could not save: stop the rest
-        refs = list(outstanding)
-        for ref in refs:
+        for ref in outstanding:
             ray.cancel(ref)
-        # A running job stops at its next iteration. A cancel that reached a worker before its
-        # task began (a busy machine) can be lost: after a grace period, stop those workers.
-        _, still = ray.wait(refs, num_returns=len(refs), timeout=5.0)
-        for ref in still:
-            ray.cancel(ref, force=True)
         raise
     return failures

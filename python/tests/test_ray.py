@@ -3,7 +3,6 @@ the bytes of `optinf run`'s (wall-clock fields aside), a worker killed in a job 
 the same results, a failed job is reported while the others finish and a resume completes the
 folder, and a plugin missing on a worker names the worker and the path."""
 
-import contextlib
 import json
 import os
 import pathlib
@@ -112,35 +111,13 @@ def _stall_all_but(quick_job):
     return hook
 
 
-def _deaf_stall_all_but(quick_job):
-    """As `_stall_all_but`, but the hook ignores Ray's cancel (as a task whose cancel arrived
-    before it began does): only stopping its worker ends it."""
-
-    def hook(job_id):
-        for _ in range(1200 if job_id != quick_job else 0):
-            with contextlib.suppress(KeyboardInterrupt):
-                time.sleep(0.05)
-
-    return hook
-
-
-def _mark_start(path):
-    """A hook that writes `path` when its job begins on the worker."""
-
-    def hook(job_id):
-        pathlib.Path(path).write_text(job_id)
-
-    return hook
-
-
 def _wait_for_free_cpus(since, seconds):
     while ray.available_resources().get("CPU", 0) < 2:
         assert time.monotonic() - since < seconds, ray.available_resources()
         time.sleep(0.1)
 
 
-@pytest.mark.parametrize("stall", [_stall_all_but, _deaf_stall_all_but], ids=["cancel", "deaf-to-cancel"])
-def test_ctrl_c_cancels_the_tasks_and_leaves_a_folder_to_resume(cluster, tmp_path, pendulum_cli, stall):
+def test_ctrl_c_cancels_the_tasks_and_leaves_a_folder_to_resume(cluster, tmp_path, pendulum_cli):
     out = tmp_path / "ray"
 
     def interrupt_after_the_first_record():
@@ -152,7 +129,7 @@ def test_ctrl_c_cancels_the_tasks_and_leaves_a_folder_to_resume(cluster, tmp_pat
     timer = threading.Thread(target=interrupt_after_the_first_record, daemon=True)
     timer.start()
     with pytest.raises(KeyboardInterrupt):
-        optinf.ray.run(PENDULUM, out=out, quick=True, progress=False, _before_job=stall("options-3/seed-0"))
+        optinf.ray.run(PENDULUM, out=out, quick=True, progress=False, _before_job=_stall_all_but("options-3/seed-0"))
     interrupted = time.monotonic()
     timer.join()
     assert [p.name for p in (out / "jobs").rglob("*.json")] == ["seed-0.json"]
@@ -169,15 +146,8 @@ def test_a_cancelled_task_stops_its_job_between_iterations(cluster, tmp_path):
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     driver = optinf._optinf.RawDriver(str(tmp_path / "spec.json"), str(tmp_path / "run"), True)
     task = ray.remote(optinf.ray._work).options(max_retries=0)
-    started = tmp_path / "started"
-    ref = task.remote(driver.payload(), "options-3/seed-0", _mark_start(started))
-    # Cancel once the task runs (a cancel that reaches a worker before its task begins can be
-    # lost on a busy machine) and its job is in its EM loop.
-    deadline = time.monotonic() + 120
-    while not started.exists():
-        assert time.monotonic() < deadline, "the task never started"
-        time.sleep(0.05)
-    time.sleep(1)
+    ref = task.remote(driver.payload(), "options-3/seed-0", None)
+    time.sleep(2)  # the job is in its EM loop
     cancelled = time.monotonic()
     ray.cancel(ref)
     with pytest.raises((ray.exceptions.TaskCancelledError, ray.exceptions.RayTaskError)):
