@@ -10,24 +10,30 @@ use optinf_framework::em::{IterationReport, fit};
 use optinf_framework::{Error, OptionModel, interrupt};
 use serde_json::json;
 
+/// Two tabular options from a perturbed start, EM capped at `iterations` with no tolerance,
+/// `restarts` restarts.
+fn tabular(iterations: usize, restarts: usize) -> optinf_framework::ModelSpec {
+    OptionModel::spec_from_value(
+        json!({
+            "options": 2,
+            "activation": {"type": "tabular"},
+            "termination": {"type": "tabular", "init_prob": 0.1},
+            "sub_policy": {"type": "categorical"},
+            "init": {"type": "perturb", "scale": 0.5},
+            "em": {"iterations": iterations, "tolerance": 0.0, "restarts": restarts}
+        }),
+        "spec",
+    )
+    .unwrap()
+}
+
 #[test]
 fn a_stop_request_ends_em_after_the_current_iteration_in_every_restart() {
     let truth = common::two_option_truth(0.0);
     let mut env = common::IidStates::new(2, 3, 100);
     let data = common::sample(&truth, &mut env, 10, 7);
     for restarts in [1, 3] {
-        let spec = OptionModel::spec_from_value(
-            json!({
-                "options": 2,
-                "activation": {"type": "tabular"},
-                "termination": {"type": "tabular", "init_prob": 0.1},
-                "sub_policy": {"type": "categorical"},
-                "init": {"type": "perturb", "scale": 0.5},
-                "em": {"iterations": 1000, "tolerance": 0.0, "restarts": restarts}
-            }),
-            "spec",
-        )
-        .unwrap();
+        let spec = tabular(1000, restarts);
         let registry = optinf::registry().unwrap();
         let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
         // The request arrives during iteration 3 (from the observer, as it would from a signal
@@ -72,17 +78,7 @@ fn a_stop_request_ends_em_after_the_current_iteration_in_every_restart() {
             "restarts = {restarts}"
         );
         // Cleared, the same fit runs to its cap.
-        let spec_short = OptionModel::spec_from_value(
-            json!({
-                "options": 2,
-                "activation": {"type": "tabular"},
-                "termination": {"type": "tabular", "init_prob": 0.1},
-                "sub_policy": {"type": "categorical"},
-                "em": {"iterations": 5, "tolerance": 0.0, "restarts": restarts}
-            }),
-            "spec",
-        )
-        .unwrap();
+        let spec_short = tabular(5, restarts);
         let mut model = OptionModel::for_data(&spec_short, &registry, &data).unwrap();
         let outcome = fit(
             &mut model,
