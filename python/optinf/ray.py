@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -29,6 +30,9 @@ from ._optinf import Error, RawDriver
 from ._plugins import plugin_paths
 
 __all__ = ["JobsFailed", "run"]
+
+# Seconds a cancelled task may take to end before its worker is stopped (see `_cancel`).
+_CANCEL_GRACE = 10.0
 
 
 class JobsFailed(Error):
@@ -105,7 +109,8 @@ def run(
     One task per pending job; each record is saved as it arrives. A job that fails is reported
     and the others finish; then :class:`JobsFailed` names every failed job with its message,
     and ``resume=True`` after fixing the cause runs only those. Ctrl-C cancels the outstanding
-    tasks and raises ``KeyboardInterrupt``, leaving a folder to resume. An RL job runs on its
+    tasks (a task still running 10 s later has its worker stopped), waits for them to end and
+    raises ``KeyboardInterrupt``, leaving a folder to resume. An RL job runs on its
     worker without a checkpoint file: a retried or resumed RL job starts again from its first
     iteration (``optinf run --resume`` continues one from its last iteration instead).
     """
@@ -189,7 +194,31 @@ def _run_pending(
                     say(f"warning (job {job_id}): {warning}")
                 say(f"job {job_id} done ({done}/{total})")
     except BaseException:  # Ctrl-C, or a record the driver could not save: stop the rest
-        for ref in outstanding:
-            ray.cancel(ref)
+        _cancel(ray, list(outstanding))
         raise
     return failures
+
+
+def _cancel(ray: Any, refs: list[Any], grace: float = _CANCEL_GRACE) -> None:
+    """Cancels the tasks of ``refs`` and waits until every one has ended.
+
+    A cancel reaches a task that runs (it raises ``KeyboardInterrupt`` there, and the job stops
+    after its current iteration) or one that waits in a queue. But a task that is being handed to
+    its worker at that moment is in neither place: the worker answers that it has no such task,
+    and Ray does not try again, so the task runs to its end (measured: 2 of 60 rounds on a
+    loaded 2-core machine). Hence the cancel is sent again each second to the tasks that have not
+    ended (``python/benchmarks/ray_cancel.py`` measures both). From ``grace`` seconds on (an
+    iteration longer than that, or a worker deaf to the interrupt: one started from a process
+    that ignored SIGINT, as a shell's background job does), the cancel is sent with
+    ``force=True``, which stops the worker. Ray drops a
+    cancel while the previous one for the same task awaits its answer, so each one is sent a
+    second after the last. After twice ``grace`` seconds it stops waiting."""
+    for ref in refs:
+        ray.cancel(ref)
+    start = time.monotonic()
+    pending = refs
+    while pending and time.monotonic() - start < 2 * grace:
+        _, pending = ray.wait(pending, num_returns=len(pending), timeout=1.0)
+        force = time.monotonic() - start >= grace
+        for ref in pending:
+            ray.cancel(ref, force=force)

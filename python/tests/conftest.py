@@ -5,10 +5,23 @@ import json
 import os
 import pathlib
 import shutil
+import signal
 
 import pytest
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session", autouse=True)
+def sigint_raises_keyboard_interrupt():
+    """The Ctrl-C tests send SIGINT to this process. A shell starts a background job (`cmd &`)
+    with SIGINT ignored, and so would every Ray worker started from here: give the process
+    Python's own handler back for the session."""
+    before = signal.getsignal(signal.SIGINT)
+    if before == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
 
 
 def _target_dirs():

@@ -140,17 +140,88 @@ def test_ctrl_c_cancels_the_tasks_and_leaves_a_folder_to_resume(cluster, tmp_pat
     assert_same_folder(pendulum_cli, out)
 
 
+def _wait_for(path, seconds):
+    deadline = time.monotonic() + seconds
+    while not os.path.exists(path):
+        assert time.monotonic() < deadline, f"{path} not written in {seconds} s"
+        time.sleep(0.05)
+
+
+def _mark_start(marker):
+    """A hook that writes `marker` when its job starts."""
+
+    def hook(job_id):
+        open(marker, "w").close()
+
+    return hook
+
+
 def test_a_cancelled_task_stops_its_job_between_iterations(cluster, tmp_path):
     spec = json.loads(PENDULUM.read_text())
     spec["model"]["em"] = {"iterations": 1000000, "tolerance": 0.0}  # hours, unless stopped
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     driver = optinf._optinf.RawDriver(str(tmp_path / "spec.json"), str(tmp_path / "run"), True)
     task = ray.remote(optinf.ray._work).options(max_retries=0)
-    ref = task.remote(driver.payload(), "options-3/seed-0", None)
-    time.sleep(2)  # the job is in its EM loop
+    started = tmp_path / "started"
+    ref = task.remote(driver.payload(), "options-3/seed-0", _mark_start(str(started)))
+    _wait_for(started, 60)
+    time.sleep(1)  # the job is in its EM loop
     cancelled = time.monotonic()
-    ray.cancel(ref)
+    # The job itself stops (its EM loop sees the interrupt): long before the 30 s after which
+    # `_cancel` would stop the worker.
+    optinf.ray._cancel(ray, [ref], grace=30)
+    assert time.monotonic() - cancelled < 15
     with pytest.raises((ray.exceptions.TaskCancelledError, ray.exceptions.RayTaskError)):
+        ray.get(ref, timeout=30)
+    _wait_for_free_cpus(cancelled, 15)
+
+
+def _interruptible_sleeper(started, deaf, seconds=120):
+    """A task that writes `started`, then sleeps in short steps for `seconds`; it catches the
+    first `deaf` KeyboardInterrupts (writing `started`.missed-N for each), as a task that a
+    cancel missed would go on running."""
+
+    def sleeper():
+        open(started, "w").close()
+        missed = 0
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            try:
+                time.sleep(0.05)
+            except KeyboardInterrupt:
+                if missed >= deaf:
+                    raise
+                missed += 1
+                open(f"{started}.missed-{missed}", "w").close()
+        return "ran to its end"
+
+    return sleeper
+
+
+def test_a_cancel_that_misses_its_task_is_sent_again(cluster, tmp_path):
+    started = tmp_path / "started"
+    ref = ray.remote(_interruptible_sleeper(str(started), deaf=1)).options(max_retries=0).remote()
+    _wait_for(started, 60)
+    cancelled = time.monotonic()
+    optinf.ray._cancel(ray, [ref], grace=30)
+    # The first cancel had no effect; the second, a second later, stopped the task (not the
+    # fallback at 30 s).
+    assert (tmp_path / "started.missed-1").exists()
+    assert time.monotonic() - cancelled < 15
+    with pytest.raises(ray.exceptions.TaskCancelledError):
+        ray.get(ref, timeout=30)
+    _wait_for_free_cpus(cancelled, 15)
+
+
+def test_a_task_deaf_to_cancel_has_its_worker_stopped(cluster, tmp_path):
+    started = tmp_path / "started"
+    ref = ray.remote(_interruptible_sleeper(str(started), deaf=10**6)).options(max_retries=0).remote()
+    _wait_for(started, 60)
+    cancelled = time.monotonic()
+    optinf.ray._cancel(ray, [ref], grace=3)
+    assert (tmp_path / "started.missed-1").exists()
+    assert time.monotonic() - cancelled < 15  # it would run for 120 s
+    with pytest.raises(ray.exceptions.RayError):
         ray.get(ref, timeout=30)
     _wait_for_free_cpus(cancelled, 15)
 
