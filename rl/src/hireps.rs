@@ -26,7 +26,9 @@
 //! "lambda_v": 1e-6, "tolerance": 1e-6, "max_iterations": 1000, "solver": "newton"}` (`value_features` required;
 //! `kappa` and `kappa_factor` exclusive). Diagnostics: `kl`, `entropy` (mean over steps of the
 //! entropy of the sharpened responsibilities), `entropy_weighted`, `cross_entropy`, `kappa`,
-//! `entropy_old` (H̄_old), `eta`, `xi`, `feature_residual`, `iterations`, `converged`, `binding`.
+//! `entropy_old` (H̄_old), `eta`, `xi`, `feature_residual`, `iterations`, `converged`, `binding`,
+//! `kl_fallback` (1 when the solve did not converge and broke the KL bound, so η was minimised
+//! alone for a fixed v to keep KL ≤ ε: `docs/algorithms.md#kl-fallback`).
 
 use std::collections::BTreeMap;
 
@@ -339,6 +341,7 @@ impl Weighter for HiReps {
         diagnostics.insert("iterations".into(), sol.iterations as f64);
         diagnostics.insert("converged".into(), f64::from(u8::from(sol.converged)));
         diagnostics.insert("binding".into(), f64::from(u8::from(sol.binding)));
+        diagnostics.insert("kl_fallback".into(), f64::from(u8::from(sol.kl_fallback)));
         Ok(RlWeights {
             log_weights: tr.split(&sol.log_weights),
             posterior_power: sol.posterior_power,

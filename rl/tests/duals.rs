@@ -610,3 +610,61 @@ fn bad_arrays_are_typed_errors_with_their_message() {
         assert_eq!(String::from(got), message);
     }
 }
+
+/// `eta_for_kl` gives the minimiser of g over η for a fixed v: KL = ε there (∂g/∂η = ε − KL),
+/// above ε just below it, and g is not smaller a little to either side.
+#[test]
+fn eta_for_kl_is_the_minimiser_of_the_dual_over_eta() {
+    let s = synthetic(21, 300, 4, 3, 0.7);
+    let p = HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        log_resp: &s.log_resp,
+        epsilon: 0.5,
+        kappa: 10.0,
+        lambda_v: 1e-6,
+    };
+    let v = [0.3, -0.2, 0.1, 0.0];
+    let eta = p.eta_for_kl(1e-8, 0.0, &v);
+    let kl = p.at(eta, 0.0, &v).kl;
+    assert!(kl <= 0.5 && kl > 0.5 - 1e-9, "KL {kl} at η {eta}");
+    assert!(p.at(eta * (1.0 - 1e-9), 0.0, &v).kl > 0.5);
+    let g = |e: f64| p.dual(e, 0.0, &v).value;
+    assert!(g(eta) <= g(eta * 1.01) && g(eta) <= g(eta * 0.99));
+    assert!(p.dual(eta, 0.0, &v).d_eta.abs() < 1e-8);
+    // Starting above the root keeps the start: its KL is already within the bound.
+    assert_eq!(p.eta_for_kl(10.0 * eta, 0.0, &v), 10.0 * eta);
+}
+
+/// A solve that stopped without converging, with its weights on almost one sample (η near its
+/// lower bound, KL near log N, as seen on the pendulum), comes back inside the KL bound: η
+/// minimised for the better of the last v and v = 0. A converged solution is kept as it is.
+#[test]
+fn an_unconverged_solution_that_breaks_the_kl_bound_is_brought_back_inside_it() {
+    let s = synthetic(22, 400, 3, 2, 0.5);
+    let p = HiRepsProblem {
+        rewards: &s.rewards,
+        dphi: &s.dphi,
+        log_resp: &s.log_resp,
+        epsilon: 0.5,
+        kappa: 10.0,
+        lambda_v: 1e-6,
+    };
+    let v = [2.0, -1.0, 0.5];
+    let failed = p.at(1e-6, 0.0, &v);
+    assert!(failed.kl > 5.0, "KL {}", failed.kl);
+    let kept = p.within_kl_bound(failed.clone());
+    assert!(kept.kl_fallback && !kept.converged);
+    assert!(kept.kl <= 0.5 && kept.kl > 0.5 - 1e-9, "KL {}", kept.kl);
+    let last_v = p.at(p.eta_for_kl(1e-6, 0.0, &v), 0.0, &v);
+    let no_v = p.at(p.eta_for_kl(1e-6, 0.0, &[0.0; 3]), 0.0, &[0.0; 3]);
+    assert_eq!(kept.value, last_v.value.min(no_v.value));
+    assert!(kept.value < failed.value);
+    // A converged solve is returned unchanged, and so is an unconverged one within the bound.
+    let solved = p.solve(&DualOptions::default()).unwrap();
+    assert!(solved.converged && !solved.kl_fallback);
+    assert_eq!(p.within_kl_bound(solved.clone()), solved);
+    let inside = p.at(10.0, 0.0, &v);
+    assert!(inside.kl < 0.5);
+    assert_eq!(p.within_kl_bound(inside.clone()), inside);
+}

@@ -78,6 +78,9 @@ pub struct HiRepsSolution {
     pub converged: bool,
     /// True when the entropy bound was binding at ξ = 0 (so ξ was solved for).
     pub binding: bool,
+    /// True when the solver did not converge and its weights broke the KL bound, so η was
+    /// minimised alone for a fixed v instead ([`HiRepsProblem::within_kl_bound`]).
+    pub kl_fallback: bool,
 }
 
 /// ℓ_io and m; entries with λ = −∞ are −∞ (weight 0).
@@ -250,6 +253,7 @@ impl HiRepsProblem<'_> {
             iterations: 0,
             converged: false,
             binding: false,
+            kl_fallback: false,
         }
     }
 
@@ -425,7 +429,7 @@ impl HiRepsProblem<'_> {
             lambda_v: self.lambda_v * sigma,
             ..*self
         };
-        let mut sol = standard.solve_standardized(options)?;
+        let mut sol = standard.within_kl_bound(standard.solve_standardized(options)?);
         sol.eta *= sigma;
         sol.xi *= sigma;
         sol.v *= sigma;

@@ -12,6 +12,7 @@
 //! | [`shared`] | what both use: the standardised returns, η₀, the Bellman errors, the feature scaling |
 //! | [`error`] | [`DualError`], what was wrong with a problem's arrays |
 //! | [`exp`] | the vectorisable exp(x) for x ≤ 0 of the log-sum-exp terms |
+//! | [`trust_region`] | the KL bound kept when the HiREPS solver fails: η minimised alone |
 //!
 //! Solving (`docs/algorithms.md#dual-solvers`): on the standardised returns (r_i − r̄)/σ,
 //! σ = max(1, std_i r_i) (see [`standardized`]), from v = 0 and η₀ = max(1e-3, std_i(r_i) / √(2ε))
@@ -34,6 +35,7 @@ pub mod exp;
 pub mod hireps;
 pub mod reps;
 pub mod shared;
+pub mod trust_region;
 
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
