@@ -112,20 +112,59 @@ fn options_below_the_usage_threshold_go_while_the_floor_allows() {
         };
     let pruning = |min_options| Pruning {
         min_usage: 0.02,
+        patience: 1,
         min_options,
         restrict: &restrict,
     };
+    let keep = |p: &Pruning<'_>, usage: &[f64]| {
+        let mut low = vec![0; usage.len()];
+        p.advance(&mut low, usage);
+        p.keep(usage, &low)
+    };
     assert_eq!(
-        pruning(1).keep(&[0.5, 0.01, 0.3, 0.19]),
+        keep(&pruning(1), &[0.5, 0.01, 0.3, 0.19]),
         Some(vec![0, 2, 3])
     );
-    assert_eq!(pruning(1).keep(&[0.5, 0.2, 0.3]), None);
+    assert_eq!(keep(&pruning(1), &[0.5, 0.2, 0.3]), None);
     // The floor keeps the most used; of two equally used, the lower index.
     assert_eq!(
-        pruning(3).keep(&[0.9, 0.01, 0.01, 0.08]),
+        keep(&pruning(3), &[0.9, 0.01, 0.01, 0.08]),
         Some(vec![0, 1, 3])
     );
-    assert_eq!(pruning(3).keep(&[0.9, 0.05, 0.05]), None);
+    assert_eq!(keep(&pruning(3), &[0.9, 0.05, 0.05]), None);
+}
+
+#[test]
+fn an_option_goes_only_after_patience_iterations_in_a_row_below_the_threshold() {
+    let restrict =
+        |_: &OptionModel, _: &Dataset, _: &[usize]| -> optinf_framework::Result<OptionModel> {
+            Err(optinf_framework::Error::input(
+                "test",
+                "keep() does not build models",
+            ))
+        };
+    let p = Pruning {
+        min_usage: 0.02,
+        patience: 3,
+        min_options: 1,
+        restrict: &restrict,
+    };
+    let mut low = vec![0; 3];
+    let (rare, used) = ([0.6, 0.39, 0.01], [0.6, 0.37, 0.03]);
+    for usage in [rare, rare] {
+        p.advance(&mut low, &usage);
+        assert_eq!(p.keep(&usage, &low), None, "{low:?}");
+    }
+    // One iteration above the threshold starts the count again.
+    p.advance(&mut low, &used);
+    assert_eq!(low, vec![0, 0, 0]);
+    for usage in [rare, rare] {
+        p.advance(&mut low, &usage);
+        assert_eq!(p.keep(&usage, &low), None);
+    }
+    p.advance(&mut low, &rare);
+    assert_eq!(low, vec![0, 0, 3]);
+    assert_eq!(p.keep(&rare, &low), Some(vec![0, 1]));
 }
 
 fn grid_spec(strategy: &str) -> String {
@@ -134,7 +173,7 @@ fn grid_spec(strategy: &str) -> String {
         "kind": "reinforcement",
         "environment": {"type": "obstacles"},
         "model": {
-            "options": {"auto": {"max": 12, "min": 2, "strategy": strategy, "prune_mass": 0.05}},
+            "options": {"auto": {"max": 12, "min": 2, "strategy": strategy, "prune_mass": 0.05, "patience": 2}},
             "activation": {"type": "tabular"},
             "termination": {"type": "tabular", "init_prob": 0.5},
             "sub_policy": {"type": "categorical"},
@@ -162,6 +201,8 @@ fn a_reinforcement_run_with_auto_options_prunes_the_unused_ones() {
     assert!(ks.windows(2).all(|w| w[1] <= w[0]), "K grew: {ks:?}");
     let removed: usize = record.iterations.iter().map(|r| r.pruned.len()).sum();
     assert!(removed > 0, "nothing was pruned: {ks:?}");
+    // Nothing is removed after the last update (nothing would learn to cover its states).
+    assert!(record.iterations.last().unwrap().pruned.is_empty());
     let model = OptionModel::build(&record.model, &registry(), None, None).unwrap();
     assert_eq!(model.options(), 12 - removed);
     assert!(model.options() >= 2);

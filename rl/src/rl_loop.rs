@@ -208,12 +208,15 @@ pub struct RlIteration {
 pub type Restrict<'a> = dyn Fn(&OptionModel, &Dataset, &[usize]) -> Result<OptionModel> + 'a;
 
 /// Pruning unused options during learning, as the paper suggests for a model "initialized with
-/// an excessive amount" of options (`docs/algorithms.md#rl-pruning`): after each update, an
-/// option that the iteration's own episodes used on less than `min_usage` of their steps is
-/// removed, while more than `min_options` remain (the most used are kept).
+/// an excessive amount" of options (`docs/algorithms.md#rl-pruning`): after each update but the
+/// last, an option that the episodes used on less than `min_usage` of their steps in each of the
+/// last `patience` iterations (since the model last changed) is removed, while more than
+/// `min_options` remain (the most used are kept).
 pub struct Pruning<'a> {
     /// The fraction of the iteration's steps below which an option is removed, in (0, 1).
     pub min_usage: f64,
+    /// Iterations in a row below `min_usage` before an option is removed, ≥ 1.
+    pub patience: usize,
     /// The fewest options to keep, ≥ 1.
     pub min_options: usize,
     /// Builds the smaller model.
@@ -221,10 +224,35 @@ pub struct Pruning<'a> {
 }
 
 impl Pruning<'_> {
-    /// The options to keep given each option's share of the steps, or None to keep all.
-    pub fn keep(&self, usage: &[f64]) -> Option<Vec<usize>> {
+    /// Each option's count of iterations in a row below `min_usage`, `low`, advanced by one
+    /// iteration's shares of the steps `usage`.
+    pub fn advance(&self, low: &mut [usize], usage: &[f64]) {
+        for (n, u) in low.iter_mut().zip(usage) {
+            *n = if *u < self.min_usage { *n + 1 } else { 0 };
+        }
+    }
+
+    /// The counts of iterations in a row below `min_usage` of a resumed run's `reports`,
+    /// counted from the last one that removed options (the indices change there) — what
+    /// [`Pruning::advance`] gave when those iterations ran.
+    pub fn streaks_of(&self, reports: &[RlIteration], k: usize) -> Vec<usize> {
+        let since = reports
+            .iter()
+            .rposition(|r| !r.pruned.is_empty())
+            .map_or(0, |i| i + 1);
+        let mut low = vec![0; k];
+        for r in &reports[since..] {
+            self.advance(&mut low, &r.training.option_usage);
+        }
+        low
+    }
+
+    /// The options to keep given this iteration's shares of the steps `usage` and each
+    /// option's iterations in a row below `min_usage` (`low`, this one included), or None to
+    /// keep all.
+    pub fn keep(&self, usage: &[f64], low: &[usize]) -> Option<Vec<usize>> {
         let k = usage.len();
-        let mut keep: Vec<usize> = (0..k).filter(|&o| usage[o] >= self.min_usage).collect();
+        let mut keep: Vec<usize> = (0..k).filter(|&o| low[o] < self.patience).collect();
         let floor = self.min_options.clamp(1, k.max(1));
         if keep.len() < floor {
             // The most used options, ties to the lower index, back in index order.
@@ -418,6 +446,7 @@ pub fn run_rl_from(
         mut reports,
         mut recent,
     } = progress;
+    let mut low = pruning.map_or_else(|| vec![0; k], |p| p.streaks_of(&reports, k));
     for l in reports.len()..settings.iterations {
         // Every failure of an iteration names it.
         let at = |e: Error| e.within(format!("RL iteration {}", l + 1));
@@ -478,14 +507,20 @@ pub fn run_rl_from(
             }
         }
         let mut pruned = Vec::new();
-        if let Some(keep) =
-            pruning.and_then(|p| p.keep(&training.option_usage).map(|keep| (p, keep)))
+        if let Some(p) = pruning {
+            p.advance(&mut low, &training.option_usage);
+        }
+        // No removal after the last update: nothing would learn to cover its states.
+        let last = l + 1 == settings.iterations;
+        if let Some((p, keep)) = pruning
+            .filter(|_| !last)
+            .and_then(|p| p.keep(&training.option_usage, &low).map(|keep| (p, keep)))
         {
-            let (p, keep) = keep;
             *model = (p.restrict)(model, &batch, &keep)
                 .map_err(|e| at(e.within("pruning unused options")))?;
             pruned = (0..k).filter(|o| !keep.contains(o)).collect();
             k = keep.len();
+            low = vec![0; k];
             // The reused episodes name options by their old indices: forget their paths
             // (fitting does not read them).
             for episodes in recent.iter_mut() {

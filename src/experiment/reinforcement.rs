@@ -145,6 +145,7 @@ pub fn pruning_of<'a>(
     }
     Ok(Some(Pruning {
         min_usage: auto.prune_mass,
+        patience: auto.patience,
         min_options: auto.min,
         restrict,
     }))

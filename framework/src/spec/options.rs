@@ -135,6 +135,12 @@ pub struct AutoOptions {
     #[serde(default = "default_merge_kl")]
     #[schemars(range(min = 0.0))]
     pub merge_kl: f64,
+    /// `prune_merge` in reinforcement learning: an option is removed once its share of the
+    /// steps was below `prune_mass` in each of this many iterations in a row since the model
+    /// last changed: an integer ≥ 1. Default 5. (Imitation does not read it.)
+    #[serde(default = "default_patience")]
+    #[schemars(range(min = 1))]
+    pub patience: usize,
 }
 
 fn one() -> usize {
@@ -149,6 +155,9 @@ fn default_prune_mass() -> f64 {
 fn default_merge_kl() -> f64 {
     0.05
 }
+fn default_patience() -> usize {
+    5
+}
 
 impl AutoOptions {
     /// Automatic selection from `min = 1` to `max` with every other setting at its default.
@@ -161,6 +170,7 @@ impl AutoOptions {
             folds: five(),
             prune_mass: default_prune_mass(),
             merge_kl: default_merge_kl(),
+            patience: default_patience(),
         }
     }
 
@@ -190,6 +200,12 @@ impl AutoOptions {
                 "`prune_mass` {} must be in (0, 1) (default 0.02)",
                 self.prune_mass
             )));
+        }
+        if self.patience == 0 {
+            return Err(bad(
+                "`patience` 0 must be a whole number ≥ 1 (default 5: iterations in a row below `prune_mass`)"
+                    .into(),
+            ));
         }
         if !(self.merge_kl >= 0.0 && self.merge_kl.is_finite()) {
             return Err(bad(format!(
