@@ -29,8 +29,10 @@
 //! generalised EM step). When H is singular (λ = 0 and a class or a feature without data) a
 //! multiple of the identity is added until its Cholesky factor exists (Levenberg). The fit stops
 //! when the Newton decrement gᵀH⁻¹g / 2 — the predicted gain still available — is at most
-//! `tolerance · max(1, mass)` (after taking that last small step, which squares the remaining
-//! error), or after `max_iterations` steps (a small cap is a generalised-EM M-step:
+//! `tolerance · max(1, mass)`, or, after at least one step, at most `gain_tolerance` times the
+//! gain J − J_start this fit has made (the stopping rule made for EM:
+//! `docs/algorithms.md#em-newton-stop`), after taking that last small step, which squares the
+//! remaining error; or after `max_iterations` steps (a small cap is a generalised-EM M-step:
 //! `docs/algorithms.md#gem-cap`).
 //!
 //! # Cost
@@ -62,6 +64,10 @@ pub struct SolverSettings {
     pub max_iterations: usize,
     /// Stop when the Newton decrement is at most `tolerance · max(1, mass)`.
     pub tolerance: f64,
+    /// Stop, after at least one Newton step, when the predicted remaining gain (half the
+    /// Newton decrement) is at most `gain_tolerance` times the gain of J this fit has made: the
+    /// stopping rule made for EM (`docs/algorithms.md#em-newton-stop`). 0 turns it off.
+    pub gain_tolerance: f64,
 }
 
 /// Default λ: 0.01 samples.
@@ -76,6 +82,17 @@ pub fn default_max_iterations() -> usize {
 pub fn default_tolerance() -> f64 {
     1e-12
 }
+/// Default gain tolerance: 1e-3 (relative to the fit's own gain;
+/// `docs/algorithms.md#em-newton-stop` gives its measured effect).
+pub fn default_gain_tolerance() -> f64 {
+    1e-3
+}
+
+/// Whether `v` is the default gain tolerance (saved specs leave the default out, so that saved
+/// models keep their form).
+pub(crate) fn is_default_gain_tolerance(v: &f64) -> bool {
+    v.to_bits() == default_gain_tolerance().to_bits()
+}
 
 impl Default for SolverSettings {
     fn default() -> Self {
@@ -83,7 +100,20 @@ impl Default for SolverSettings {
             l2: default_l2(),
             max_iterations: default_max_iterations(),
             tolerance: default_tolerance(),
+            gain_tolerance: default_gain_tolerance(),
         }
+    }
+}
+
+/// Adds `gain_tolerance` to a saved spec object when it is not the default.
+pub(crate) fn insert_gain_tolerance(spec: &mut serde_json::Value, solver: &SolverSettings) {
+    if let (false, serde_json::Value::Object(o)) =
+        (is_default_gain_tolerance(&solver.gain_tolerance), spec)
+    {
+        o.insert(
+            "gain_tolerance".into(),
+            serde_json::json!(solver.gain_tolerance),
+        );
     }
 }
 
@@ -93,8 +123,8 @@ impl SolverSettings {
         Ok(self.check(place, kind)?)
     }
 
-    /// The checks of [`SolverSettings::validate`], as a spec error: `l2` and `tolerance` finite
-    /// and ≥ 0.
+    /// The checks of [`SolverSettings::validate`], as a spec error: `l2`, `tolerance` and
+    /// `gain_tolerance` finite and ≥ 0.
     pub(crate) fn check(&self, place: &str, kind: &str) -> Result<(), SpecError> {
         let bad = |message: String| crate::kind_settings::invalid(place, kind, message);
         if !(self.l2.is_finite() && self.l2 >= 0.0) {
@@ -104,6 +134,12 @@ impl SolverSettings {
             return Err(bad(format!(
                 "`tolerance` {} must be a finite number ≥ 0",
                 self.tolerance
+            )));
+        }
+        if !(self.gain_tolerance.is_finite() && self.gain_tolerance >= 0.0) {
+            return Err(bad(format!(
+                "`gain_tolerance` {} must be a finite number ≥ 0 (0 turns the rule off)",
+                self.gain_tolerance
             )));
         }
         Ok(())
@@ -300,6 +336,7 @@ impl Multinomial {
         let mut trial_pass = Pass::new(n, r);
         pass.evaluate(&self.weights, phi);
         let mut objective = pass.objective(&data, &self.weights, l2);
+        let start = objective;
         let mut converged = false;
         let mut iterations = 0;
         while iterations < solver.max_iterations {
@@ -311,10 +348,15 @@ impl Multinomial {
             if !decrement.is_finite() {
                 break;
             }
-            if decrement / 2.0 <= threshold {
-                // Take the last, tiny Newton step too: the parameter error then falls from
-                // O(√decrement) to O(decrement) (quadratic convergence). Its gain is below the
-                // rounding of J, so it is accepted unless J drops by more than rounding.
+            // The exact rule (the remaining gain is rounding) or the rule made for EM (the
+            // remaining gain is a small fraction of the gain this fit has made).
+            let remaining = decrement / 2.0;
+            if remaining <= threshold
+                || (iterations > 0 && remaining <= solver.gain_tolerance * (objective - start))
+            {
+                // Take the last Newton step too: the parameter error then falls from
+                // O(√decrement) to O(decrement) (quadratic convergence). Its gain is at most the
+                // small remaining gain, so it is accepted unless J drops by more than rounding.
                 let trial = self.stepped(&step, 1.0);
                 trial_pass.evaluate(&trial, phi);
                 let value = trial_pass.objective(&data, &trial, l2);
@@ -724,5 +766,68 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A soft-target fit problem from a non-trivial start: (model at zero, features, targets,
+    /// weights).
+    fn fit_problem() -> (Multinomial, DMatrix<f64>, DMatrix<f64>, Vec<f64>) {
+        let (truth, phi) = model(2.0);
+        let p = truth.log_probs(&phi).map(f64::exp);
+        let n = phi.nrows();
+        let weights: Vec<f64> = (0..n)
+            .map(|t| 0.5 + (t as f64 * 0.37).sin().abs())
+            .collect();
+        (
+            Multinomial::zeros(truth.classes(), truth.dim()),
+            phi,
+            p,
+            weights,
+        )
+    }
+
+    #[test]
+    fn the_gain_rule_stops_earlier_with_a_higher_objective_and_close_to_the_exact_optimum() {
+        let (start, phi, y, w) = fit_problem();
+        let exact_solver = SolverSettings {
+            gain_tolerance: 0.0,
+            ..SolverSettings::default()
+        };
+        let mut exact = start.clone();
+        let e = exact.fit(&phi, &y, &w, &exact_solver);
+        let j0 = start.objective(&phi, &y, &w, exact_solver.l2);
+        for kappa in [1e-3, 1e-1] {
+            let solver = SolverSettings {
+                gain_tolerance: kappa,
+                ..SolverSettings::default()
+            };
+            let mut fast = start.clone();
+            let f = fast.fit(&phi, &y, &w, &solver);
+            assert!(f.converged && e.converged);
+            assert!(f.iterations < e.iterations, "κ {kappa}: {f:?} vs {e:?}");
+            let (jf, je) = (f.objective.unwrap(), e.objective.unwrap());
+            // Every accepted step increases J (a generalised EM step) ...
+            assert!(jf > j0, "κ {kappa}: {jf} ≤ {j0}");
+            // ... and the gain left on the table is at most κ times the gain made (the final
+            // Newton step makes it far smaller still).
+            assert!(
+                je - jf <= kappa * (jf - j0),
+                "κ {kappa}: {je} − {jf} vs {}",
+                jf - j0
+            );
+        }
+    }
+
+    #[test]
+    fn a_zero_gain_tolerance_keeps_the_exact_rule() {
+        // With κ = 0 the fit runs until the decrement is rounding: its optimum is a fixed point,
+        // a second fit from it takes no step.
+        let (mut m, phi, y, w) = fit_problem();
+        let solver = SolverSettings {
+            gain_tolerance: 0.0,
+            ..SolverSettings::default()
+        };
+        assert!(m.fit(&phi, &y, &w, &solver).converged);
+        let again = m.fit(&phi, &y, &w, &solver);
+        assert_eq!(again.iterations, 0, "{again:?}");
     }
 }

@@ -2,7 +2,8 @@
 //! discrete actions): a multinomial logit ([`Multinomial`]) with its solver settings, its spec
 //! fields, its saved form and its parameter vector.
 //!
-//! Spec: `{"l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "weights": [[...], ...]}`
+//! Spec: `{"l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "gain_tolerance": 1e-3,
+//! "weights": [[...], ...]}`
 //! (`weights`: one row of d per class but the last, the reference). Parameters: the weights,
 //! class-major.
 
@@ -36,6 +37,16 @@ macro_rules! logit_settings {
             #[serde(default = "crate::glm::default_tolerance")]
             #[schemars(range(min = 0.0))]
             pub tolerance: f64,
+            /// The fit also stops, after at least one Newton step, when half the Newton
+            /// decrement (the predicted remaining gain) is at most `gain_tolerance` times the
+            /// gain this fit has made: the stopping rule made for EM; 0 turns it off. A finite
+            /// number ≥ 0. Default 1e-3.
+            #[serde(
+                default = "crate::glm::default_gain_tolerance",
+                skip_serializing_if = "crate::glm::is_default_gain_tolerance"
+            )]
+            #[schemars(range(min = 0.0))]
+            pub gain_tolerance: f64,
             #[doc = concat!("The saved weights, ", $rows, " Optional: unfitted, all weights are 0 (uniform).")]
             #[serde(default, skip_serializing_if = "Option::is_none")]
             pub weights: Option<Vec<Vec<f64>>>,
@@ -48,6 +59,7 @@ macro_rules! logit_settings {
                     l2: solver.l2,
                     max_iterations: solver.max_iterations,
                     tolerance: solver.tolerance,
+                    gain_tolerance: solver.gain_tolerance,
                     weights: None,
                 }
             }
@@ -65,6 +77,7 @@ macro_rules! logit_settings {
                     l2: self.l2,
                     max_iterations: self.max_iterations,
                     tolerance: self.tolerance,
+                    gain_tolerance: self.gain_tolerance,
                 }
             }
         }
@@ -147,14 +160,17 @@ impl Logit {
         Ok(logit)
     }
 
-    /// The saved form: the solver settings and the weights, one row per class but the last.
+    /// The saved form: the solver settings and the weights, one row per class but the last
+    /// (`gain_tolerance` only when it is not the default, so that saved models keep their form).
     pub(crate) fn to_spec(&self) -> Value {
-        json!({
+        let mut v = json!({
             "l2": self.solver.l2,
             "max_iterations": self.solver.max_iterations,
             "tolerance": self.solver.tolerance,
             "weights": self.model.rows(),
-        })
+        });
+        crate::glm::insert_gain_tolerance(&mut v, &self.solver);
+        v
     }
 
     /// The weights, class-major.

@@ -148,12 +148,24 @@ fn data_and_latent_states(registry: &Registry) -> (OptionModel, Dataset, [Vec<f6
 
 /// The fit spec; `l2` for the activation and terminations, `ridge` for the sub-policies.
 fn fit_spec(l2: f64, ridge: f64, iterations: usize) -> optinf_framework::ModelSpec {
+    fit_spec_with_gain_tolerance(l2, ridge, iterations, 1e-3)
+}
+
+/// [`fit_spec`] with the activation's and the termination's `gain_tolerance` (the stopping rule
+/// made for EM, `docs/algorithms.md#em-newton-stop`; 1e-3 is the default, 0 the exact M-step).
+fn fit_spec_with_gain_tolerance(
+    l2: f64,
+    ridge: f64,
+    iterations: usize,
+    gain_tolerance: f64,
+) -> optinf_framework::ModelSpec {
     let spec = json!({
         "options": 2,
         "seed": 3,
         "features": features(),
-        "activation": {"type": "softmax", "features": "quad", "l2": l2},
-        "termination": {"type": "logistic", "features": "quad", "init_prob": 0.2, "l2": l2},
+        "activation": {"type": "softmax", "features": "quad", "l2": l2, "gain_tolerance": gain_tolerance},
+        "termination": {"type": "logistic", "features": "quad", "init_prob": 0.2, "l2": l2,
+                        "gain_tolerance": gain_tolerance},
         "sub_policy": {"type": "linear_gaussian", "features": "lin", "ridge": ridge},
         "init": {"type": "kmeans"},
         "em": {"iterations": iterations, "tolerance": 1e-10}
@@ -297,4 +309,52 @@ fn with_the_default_l2_em_never_lowers_the_penalised_likelihood() {
         );
     }
     assert_sub_policies_recovered(&model, &states);
+}
+
+/// The stopping rule made for EM (`docs/algorithms.md#em-newton-stop`): with the default gain
+/// tolerance, a loose one and a very loose one, every M-step is still a generalised EM step — the
+/// penalised log-likelihood never decreases — and EM reaches the exact M-step's log-likelihood
+/// (within 1e-6 relative at the default) with fewer Newton steps.
+#[test]
+fn em_with_the_gain_rule_never_lowers_the_penalised_likelihood_and_reaches_the_same_optimum() {
+    let registry = registry();
+    let (_, data, _) = data_and_latent_states(&registry);
+    let run = |gain_tolerance: f64| {
+        let spec = fit_spec_with_gain_tolerance(0.01, 0.0, 60, gain_tolerance);
+        let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
+        initialize(&mut model, Some(&data), &spec.init, spec.seed).unwrap();
+        let prepared = PreparedData::new(&model, &data).unwrap();
+        let (mut objective, mut steps) = (Vec::new(), 0);
+        for _ in 0..60 {
+            let e = e_step(&model, &prepared).unwrap();
+            objective.push(e.log_likelihood - penalty(&model));
+            let r = m_step(&mut model, &prepared, &e.posteriors, None, &spec.em).unwrap();
+            steps += r.activation.iterations
+                + r.terminations.iter().map(|t| t.iterations).sum::<usize>();
+        }
+        (objective, steps)
+    };
+    let (exact, exact_steps) = run(0.0);
+    for gain_tolerance in [1e-3, 0.1, 0.5] {
+        let (objective, steps) = run(gain_tolerance);
+        for pair in objective.windows(2) {
+            assert!(
+                pair[1] >= pair[0] - 1e-12 * pair[0].abs(),
+                "gain tolerance {gain_tolerance}: penalised log-likelihood decreased from {} to {}",
+                pair[0],
+                pair[1]
+            );
+        }
+        assert!(
+            steps < exact_steps,
+            "gain tolerance {gain_tolerance}: {steps} Newton steps, exact {exact_steps}"
+        );
+        let (last, reference) = (*objective.last().unwrap(), *exact.last().unwrap());
+        if gain_tolerance == 1e-3 {
+            assert!(
+                (last - reference).abs() <= 1e-6 * reference.abs(),
+                "default gain tolerance: {last} against the exact M-step's {reference}"
+            );
+        }
+    }
 }

@@ -46,6 +46,8 @@ fn solver(l2: f64) -> SolverSettings {
         l2,
         max_iterations: 100,
         tolerance: 1e-14,
+        // The exact optimum: the rule made for EM is off.
+        gain_tolerance: 0.0,
     }
 }
 

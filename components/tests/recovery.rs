@@ -208,6 +208,7 @@ fn logistic_regression_recovers_weights_and_bias() {
         l2,
         max_iterations: 100,
         tolerance: 1e-12,
+        ..SolverSettings::default()
     };
     let mut term = LogisticTermination::new(2, 0.5, true, solver);
     assert!(
@@ -236,6 +237,7 @@ fn softmax_recovers_the_weights_of_three_options() {
         l2,
         max_iterations: 100,
         tolerance: 1e-12,
+        ..SolverSettings::default()
     };
     let mut a = SoftmaxActivation::uniform(3, 3, solver);
     assert!(

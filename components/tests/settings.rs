@@ -276,9 +276,10 @@ fn activation_settings_build_what_the_hand_written_objects_build() {
             SoftmaxActivationSettings {
                 max_iterations: 7,
                 tolerance: 1e-9,
+                gain_tolerance: 0.0,
                 ..SoftmaxActivationSettings::l2(0.1)
             },
-            json!({"l2": 0.1, "max_iterations": 7, "tolerance": 1e-9}),
+            json!({"l2": 0.1, "max_iterations": 7, "tolerance": 1e-9, "gain_tolerance": 0.0}),
             component_context(cube(2), 2, Space::unbounded(1)),
         ),
     ];
@@ -311,9 +312,10 @@ fn termination_settings_build_what_the_hand_written_objects_build() {
             LogisticTerminationSettings {
                 intercept: false,
                 l2: 0.0,
+                gain_tolerance: 0.01,
                 ..LogisticTerminationSettings::default()
             },
-            json!({"intercept": false, "l2": 0.0}),
+            json!({"intercept": false, "l2": 0.0, "gain_tolerance": 0.01}),
             ctx(),
         ),
         termination_case(AlwaysTerminationSettings::default(), json!({}), ctx()),
@@ -438,7 +440,7 @@ fn a_misspelt_field_is_refused_naming_the_field() {
         .to_string();
     assert_eq!(
         err,
-        "conformance (kind `logistic`): field `init_porb`: unknown field `init_porb`, expected one of `init_prob`, `intercept`, `l2`, `max_iterations`, `tolerance`, `weights`, `bias`"
+        "conformance (kind `logistic`): field `init_porb`: unknown field `init_porb`, expected one of `init_prob`, `intercept`, `l2`, `max_iterations`, `tolerance`, `gain_tolerance`, `weights`, `bias`"
     );
     let fctx = feature_context(cube(2));
     let err = registry()

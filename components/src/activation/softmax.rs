@@ -19,7 +19,8 @@
 //! `perturb(scale)` adds scale · N(0, 1) to every weight (logit units).
 //!
 //! Spec: `{"type": "softmax", "features": node, "l2": 0.01, "max_iterations": 100,
-//! "tolerance": 1e-12, "weights": [[...], ...]}` (`weights`: K − 1 rows of d, as saved).
+//! "tolerance": 1e-12, "gain_tolerance": 1e-3, "weights": [[...], ...]}` (`weights`: K − 1 rows of d,
+//! as saved).
 
 use nalgebra::DMatrix;
 use optinf_framework::component::{Activation, ComponentContext, FitReport, SampleWeights};

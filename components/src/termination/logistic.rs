@@ -15,7 +15,8 @@
 //! them mixes the log-odds linearly. `perturb(scale)` adds scale · N(0, 1) to each (logit units).
 //!
 //! Spec: `{"type": "logistic", "features": node, "init_prob": 0.5, "intercept": true,
-//! "l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "weights": [...], "bias": b}`
+//! "l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "gain_tolerance": 1e-3, "weights": [...],
+//! "bias": b}`
 //! (`weights` and `bias` as saved; they override `init_prob`).
 
 use nalgebra::{DMatrix, DVector};
@@ -29,7 +30,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use crate::glm::{
-    Multinomial, SolverSettings, default_l2, default_max_iterations, default_tolerance,
+    Multinomial, SolverSettings, default_gain_tolerance, default_l2, default_max_iterations,
+    default_tolerance, insert_gain_tolerance, is_default_gain_tolerance,
 };
 use crate::kind_settings::{CheckAs, invalid};
 use crate::util::check_input;
@@ -72,6 +74,15 @@ pub struct LogisticTerminationSettings {
     #[serde(default = "default_tolerance")]
     #[schemars(range(min = 0.0))]
     pub tolerance: f64,
+    /// The fit also stops, after at least one Newton step, when half the Newton decrement (the
+    /// predicted remaining gain) is at most `gain_tolerance` times the gain this fit has made:
+    /// the stopping rule made for EM; 0 turns it off. A finite number ≥ 0. Default 1e-3.
+    #[serde(
+        default = "default_gain_tolerance",
+        skip_serializing_if = "is_default_gain_tolerance"
+    )]
+    #[schemars(range(min = 0.0))]
+    pub gain_tolerance: f64,
     /// The saved feature weights w: d finite numbers, d the width of the feature node, as a
     /// fitted model saves them. Optional: unfitted, w = 0 (with `bias`, they override
     /// `init_prob`).
@@ -107,6 +118,7 @@ impl LogisticTerminationSettings {
             l2: solver.l2,
             max_iterations: solver.max_iterations,
             tolerance: solver.tolerance,
+            gain_tolerance: solver.gain_tolerance,
             weights: None,
             bias: None,
         }
@@ -118,6 +130,7 @@ impl LogisticTerminationSettings {
             l2: self.l2,
             max_iterations: self.max_iterations,
             tolerance: self.tolerance,
+            gain_tolerance: self.gain_tolerance,
         }
     }
 }
@@ -251,6 +264,7 @@ impl Parametric for LogisticTermination {
         if let (true, Value::Object(o)) = (self.intercept, &mut v) {
             o.insert("bias".into(), json!(self.bias()));
         }
+        insert_gain_tolerance(&mut v, &self.solver);
         v
     }
 
