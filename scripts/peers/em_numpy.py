@@ -9,8 +9,9 @@ E-step: the option HMM's scaled forward-backward recursion (docs/algorithms.md �
 trajectories and options (one numpy step per time step). M-step (docs/algorithms.md § 4, 11, 12, 16):
 weighted ridge least squares and covariance per sub-policy; Newton/IRLS with a backtracking line
 search for each logistic termination and the softmax activation (Hessians as weighted Xᵀ D X
-products), stopping like optinf's solver (Newton decrement ≤ 1e-12 · max(1, mass), then the last
-step). Before timing, the script checks that its log-likelihood after one iteration equals optinf's.
+products), stopping like optinf's solver (half the Newton decrement ≤ 1e-12 · max(1, mass), or
+after a step ≤ 1e-3 times the gain the fit has made, docs/algorithms.md#em-newton-stop; then the
+last step). Before timing, the script checks that its log-likelihood after one iteration equals optinf's.
 
 Usage: em_numpy.py DIR [--reps 7]   Prints a human line and a `JSON {...}` line per episode count.
 """
@@ -27,6 +28,7 @@ L2 = 0.01
 RIDGE = 1e-6
 MIN_STD = 1e-3
 TOLERANCE = 1e-12
+GAIN_TOLERANCE = 1e-3
 MAX_ITERATIONS = 100
 
 
@@ -52,7 +54,8 @@ def newton_logit(x, y, w, theta):
         return float((w[:, None] * y * lp).sum() - 0.5 * L2 * (th * th).sum()), lp
 
     j, lp = objective(theta)
-    for _ in range(MAX_ITERATIONS):
+    j0 = j
+    for k in range(MAX_ITERATIONS):
         p = np.exp(lp[:, :r])
         g = ((wy - u[:, None] * p).T @ x - L2 * theta).reshape(-1)
         h = np.empty((r * d, r * d))
@@ -65,7 +68,7 @@ def newton_logit(x, y, w, theta):
         h[np.diag_indices_from(h)] += L2
         step = np.linalg.solve(h, g)
         dec = float(g @ step)
-        if dec / 2 <= threshold:
+        if dec / 2 <= threshold or (k > 0 and dec / 2 <= GAIN_TOLERANCE * (j - j0)):
             trial = theta + step.reshape(r, d)
             jt, _ = objective(trial)
             if jt >= j - 1e-12 * max(1.0, abs(j)):
