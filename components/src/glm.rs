@@ -82,10 +82,11 @@ pub fn default_max_iterations() -> usize {
 pub fn default_tolerance() -> f64 {
     1e-12
 }
-/// Default gain tolerance: 1e-3 (relative to the fit's own gain;
-/// `docs/algorithms.md#em-newton-stop` gives its measured effect).
+/// Default gain tolerance: 0, the exact rule. 1e-3 (relative to the fit's own gain) is the
+/// setting `docs/algorithms.md#em-newton-stop` measures; it stays opt-in until its effect on RL
+/// results has been checked over ten seeds.
 pub fn default_gain_tolerance() -> f64 {
-    1e-3
+    0.0
 }
 
 /// Whether `v` is the default gain tolerance (saved specs leave the default out, so that saved

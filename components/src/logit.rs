@@ -2,7 +2,7 @@
 //! discrete actions): a multinomial logit ([`Multinomial`]) with its solver settings, its spec
 //! fields, its saved form and its parameter vector.
 //!
-//! Spec: `{"l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "gain_tolerance": 1e-3,
+//! Spec: `{"l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "gain_tolerance": 0,
 //! "weights": [[...], ...]}`
 //! (`weights`: one row of d per class but the last, the reference). Parameters: the weights,
 //! class-major.
@@ -40,7 +40,8 @@ macro_rules! logit_settings {
             /// The fit also stops, after at least one Newton step, when half the Newton
             /// decrement (the predicted remaining gain) is at most `gain_tolerance` times the
             /// gain this fit has made: the stopping rule made for EM; 0 turns it off. A finite
-            /// number ≥ 0. Default 1e-3.
+            /// number ≥ 0. Default 0 (1e-3 is the measured setting, opt-in until it is checked
+            /// in RL).
             #[serde(
                 default = "crate::glm::default_gain_tolerance",
                 skip_serializing_if = "crate::glm::is_default_gain_tolerance"

@@ -276,10 +276,10 @@ fn activation_settings_build_what_the_hand_written_objects_build() {
             SoftmaxActivationSettings {
                 max_iterations: 7,
                 tolerance: 1e-9,
-                gain_tolerance: 0.0,
+                gain_tolerance: 1e-3,
                 ..SoftmaxActivationSettings::l2(0.1)
             },
-            json!({"l2": 0.1, "max_iterations": 7, "tolerance": 1e-9, "gain_tolerance": 0.0}),
+            json!({"l2": 0.1, "max_iterations": 7, "tolerance": 1e-9, "gain_tolerance": 1e-3}),
             component_context(cube(2), 2, Space::unbounded(1)),
         ),
     ];

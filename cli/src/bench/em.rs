@@ -2,7 +2,8 @@
 //!
 //! * `em_iteration/pendulum/{5,50}`: one E-step and one M-step from the k-means initialisation,
 //!   over 5 and 50 demonstrations of 100 steps (the plugin overhead figures time the same
-//!   iteration); `newton_steps` counts the Newton steps of the M-step's fits;
+//!   iteration); `newton_steps` counts the Newton steps of the M-step's fits, which stop by the
+//!   rule made for EM (`gain_tolerance` 1e-3 on the activation and terminations);
 //! * `softmax_fit/pendulum/{5,50}`: the activation's fit alone in that first M-step (weighted soft
 //!   targets on the squared-expansion features), the peer of scikit-learn's `LogisticRegression`.
 //!
@@ -24,6 +25,10 @@ use optinf_framework::{ModelSpec, OptionModel};
 use serde_json::{Value, json};
 
 use super::{BenchOptions, Figure, Sink, measure};
+
+/// The stopping rule made for EM that these figures time (`docs/algorithms.md#em-newton-stop`;
+/// opt-in in specs for now).
+const GAIN_TOLERANCE: f64 = 1e-3;
 
 /// The episode counts of the pendulum figures.
 const EPISODES: [usize; 2] = [5, 50];
@@ -66,8 +71,9 @@ pub(super) fn pendulum_model(
             "quad": {"type": "polynomial", "input": "state", "degree": 2},
             "lin": {"type": "bias", "input": "state"}
         },
-        "activation": {"type": "softmax", "features": "quad"},
-        "termination": {"type": "logistic", "features": "quad", "init_prob": 0.5},
+        "activation": {"type": "softmax", "features": "quad", "gain_tolerance": GAIN_TOLERANCE},
+        "termination": {"type": "logistic", "features": "quad", "init_prob": 0.5,
+                        "gain_tolerance": GAIN_TOLERANCE},
         "sub_policy": {"type": sub_policy, "features": "lin"},
         "init": {"type": "kmeans"}
     });

@@ -19,7 +19,7 @@
 //! `perturb(scale)` adds scale · N(0, 1) to every weight (logit units).
 //!
 //! Spec: `{"type": "softmax", "features": node, "l2": 0.01, "max_iterations": 100,
-//! "tolerance": 1e-12, "gain_tolerance": 1e-3, "weights": [[...], ...]}` (`weights`: K − 1 rows of d,
+//! "tolerance": 1e-12, "gain_tolerance": 0, "weights": [[...], ...]}` (`weights`: K − 1 rows of d,
 //! as saved).
 
 use nalgebra::DMatrix;

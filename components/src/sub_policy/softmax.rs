@@ -12,7 +12,7 @@
 //! `mean_action` is the most probable action (the lowest index among ties).
 //!
 //! Spec: `{"type": "softmax", "features": node, "l2": 0.01, "max_iterations": 100,
-//! "tolerance": 1e-12, "gain_tolerance": 1e-3, "weights": [[...], ...]}` (`weights`: m − 1 rows of d,
+//! "tolerance": 1e-12, "gain_tolerance": 0, "weights": [[...], ...]}` (`weights`: m − 1 rows of d,
 //! as saved).
 
 use nalgebra::{DMatrix, DVector};

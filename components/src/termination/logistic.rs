@@ -15,7 +15,7 @@
 //! them mixes the log-odds linearly. `perturb(scale)` adds scale · N(0, 1) to each (logit units).
 //!
 //! Spec: `{"type": "logistic", "features": node, "init_prob": 0.5, "intercept": true,
-//! "l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "gain_tolerance": 1e-3, "weights": [...],
+//! "l2": 0.01, "max_iterations": 100, "tolerance": 1e-12, "gain_tolerance": 0, "weights": [...],
 //! "bias": b}`
 //! (`weights` and `bias` as saved; they override `init_prob`).
 
@@ -76,7 +76,8 @@ pub struct LogisticTerminationSettings {
     pub tolerance: f64,
     /// The fit also stops, after at least one Newton step, when half the Newton decrement (the
     /// predicted remaining gain) is at most `gain_tolerance` times the gain this fit has made:
-    /// the stopping rule made for EM; 0 turns it off. A finite number ≥ 0. Default 1e-3.
+    /// the stopping rule made for EM; 0 turns it off. A finite number ≥ 0. Default 0 (1e-3 is
+    /// the measured setting, opt-in until it is checked in RL).
     #[serde(
         default = "default_gain_tolerance",
         skip_serializing_if = "is_default_gain_tolerance"
