@@ -16,7 +16,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde_json::{Value, json};
 
-use crate::util::{check_size, check_table, ln, set_table, state_indices};
+use crate::util::{check_size, check_state_indices, check_table, ln, set_table, state_indices};
 
 /// The default pseudo-count c: 0.01 samples.
 pub(crate) fn default_pseudo_count() -> f64 {
@@ -77,6 +77,25 @@ macro_rules! table_settings {
 
 pub(crate) use table_settings;
 
+/// log π(j|s) lookups of a [`StateTable`] ([`StateTable::ln_lookup`]).
+pub(crate) enum LnLookup<'a> {
+    /// The n × m logarithms, row-major, and m.
+    Table(Vec<f64>, usize),
+    /// One logarithm per lookup.
+    Direct(&'a StateTable),
+}
+
+impl LnLookup<'_> {
+    /// log π(outcome | state), with log 0 = −∞.
+    #[inline]
+    pub(crate) fn get(&self, state: usize, outcome: usize) -> f64 {
+        match self {
+            LnLookup::Table(t, m) => t[state * m + outcome],
+            LnLookup::Direct(table) => table.ln_prob(state, outcome),
+        }
+    }
+}
+
 /// One categorical distribution over `outcomes` per discrete state, with its pseudo-count.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct StateTable {
@@ -131,9 +150,29 @@ impl StateTable {
         state_indices(place, phi, self.probs.len())
     }
 
+    /// Checks that every row of a one-column batch is a state index in 0..n (then `v as usize`
+    /// is the state of each entry v); an input error naming `place` otherwise.
+    pub(crate) fn check_states(&self, place: &str, phi: &DMatrix<f64>) -> Result<()> {
+        check_state_indices(place, phi, self.probs.len())
+    }
+
     /// log π(j|s), with log 0 = −∞.
     pub(crate) fn ln_prob(&self, state: usize, outcome: usize) -> f64 {
         ln(self.probs[state][outcome])
+    }
+
+    /// log π(j|s) for every row of `states` as a function of (row, outcome): from a table of the
+    /// n × m logarithms when the batch has at least n rows (n · m logarithms instead of one per
+    /// row and outcome), else one logarithm per lookup. Both give the same bits.
+    pub(crate) fn ln_lookup(&self, rows: usize) -> LnLookup<'_> {
+        if rows >= self.probs.len() {
+            LnLookup::Table(
+                self.probs.iter().flatten().map(|p| ln(*p)).collect(),
+                self.outcomes(),
+            )
+        } else {
+            LnLookup::Direct(self)
+        }
     }
 
     /// The saved form: `{"pseudo_count": c, "probs": [[...], ...]}`.

@@ -44,6 +44,13 @@ pub fn discrete_input(ctx: &ComponentContext, what: &str) -> Result<usize> {
 
 /// The state index of every row of a one-column batch of `Discrete(n)` states.
 pub fn state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<Vec<usize>> {
+    check_state_indices(place, phi, n)?;
+    Ok(phi.iter().map(|v| *v as usize).collect())
+}
+
+/// Checks that a batch is one column of `Discrete(n)` state indices (integers in 0..n), so that
+/// `v as usize` is the state of each entry v; errors name `place` and the first bad row.
+pub fn check_state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<()> {
     if phi.ncols() != 1 {
         return Err(Error::input(
             place,
@@ -56,19 +63,27 @@ pub fn state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<Vec<us
     if phi.nrows() == 0 {
         return Err(Error::input(place, "empty batch: give at least one row"));
     }
-    phi.iter()
+    // One branch-free pass over the column (the E-step checks the batch for every tabular
+    // component): for v in [0, n), `v as usize` truncates, so it is v exactly when v is an
+    // integer; NaN fails `v >= 0.0` and +∞ fails `v < n`. Only on failure is the offending row
+    // searched for, with the same test in its plain form.
+    let bound = n as f64;
+    let ok = phi.iter().fold(true, |ok, &v| {
+        ok & (v >= 0.0 && v < bound && (v as usize) as f64 == v)
+    });
+    if ok {
+        return Ok(());
+    }
+    let (t, v) = phi
+        .iter()
+        .copied()
         .enumerate()
-        .map(|(t, &v)| {
-            if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v < n as f64 {
-                Ok(v as usize)
-            } else {
-                Err(Error::input(
-                    place,
-                    format!("row {t}: state {v} is not an integer in 0..{n}"),
-                ))
-            }
-        })
-        .collect()
+        .find(|(_, v)| !(v.is_finite() && *v >= 0.0 && v.fract() == 0.0 && *v < bound))
+        .unwrap_or((0, f64::NAN));
+    Err(Error::input(
+        place,
+        format!("row {t}: state {v} is not an integer in 0..{n}"),
+    ))
 }
 
 /// Checks a saved probability table: `rows` rows of `cols` non-negative entries summing to 1.

@@ -83,10 +83,13 @@ impl Activation for TabularActivation {
     }
 
     fn log_probs(&self, phi: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-        let idx = self.table.states_of(PLACE, phi)?;
+        self.table.check_states(PLACE, phi)?;
         let k = self.options();
-        Ok(DMatrix::from_fn(idx.len(), k, |t, o| {
-            self.table.ln_prob(idx[t], o)
+        let rows = phi.nrows();
+        let ln = self.table.ln_lookup(rows);
+        let states = phi.as_slice();
+        Ok(DMatrix::from_fn(rows, k, |t, o| {
+            ln.get(states[t] as usize, o)
         }))
     }
 

@@ -178,10 +178,9 @@ impl SubPolicy for CategoricalSubPolicy {
         if a.is_empty() {
             return Err(Error::input(PLACE, "empty batch: give at least one row"));
         }
-        Ok(DVector::from_iterator(
-            a.len(),
-            a.iter().map(|a| ln(self.probs[0][*a])),
-        ))
+        // m logarithms, looked up per row (the same bits as one logarithm per row).
+        let logs: Vec<f64> = self.probs[0].iter().map(|p| ln(*p)).collect();
+        Ok(DVector::from_iterator(a.len(), a.iter().map(|a| logs[*a])))
     }
 
     fn sample(&self, phi_row: &[f64], rng: &mut dyn Rng) -> Result<Action> {

@@ -128,9 +128,10 @@ impl SubPolicy for TabularSubPolicy {
     fn log_prob(&self, phi: &DMatrix<f64>, actions: &Actions) -> Result<DVector<f64>> {
         let idx = self.table.states_of(PLACE, phi)?;
         let a = self.discrete(actions, idx.len())?;
+        let ln = self.table.ln_lookup(idx.len());
         Ok(DVector::from_iterator(
             idx.len(),
-            idx.iter().zip(a).map(|(s, a)| self.table.ln_prob(*s, *a)),
+            idx.iter().zip(a).map(|(s, a)| ln.get(*s, *a)),
         ))
     }
 

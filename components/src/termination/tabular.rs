@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 
 use crate::kind_settings::{CheckAs, check_probability, check_pseudo_count, invalid};
 use crate::table::default_pseudo_count;
-use crate::util::{check_size, discrete_input, state_indices};
+use crate::util::{check_size, check_state_indices, discrete_input, state_indices};
 
 const PLACE: &str = "tabular termination";
 
@@ -162,10 +162,10 @@ impl Termination for TabularTermination {
     }
 
     fn prob_terminate(&self, phi: &DMatrix<f64>) -> Result<DVector<f64>> {
-        let idx = state_indices(PLACE, phi, self.probs.len())?;
+        check_state_indices(PLACE, phi, self.probs.len())?;
         Ok(DVector::from_iterator(
-            idx.len(),
-            idx.iter().map(|s| self.probs[*s]),
+            phi.nrows(),
+            phi.iter().map(|s| self.probs[*s as usize]),
         ))
     }
 
