@@ -11,8 +11,10 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
-use optinf_framework::data::{Dataset, Trajectory};
-use optinf_framework::em::{EmWarning, Silent, run_em};
+use optinf_framework::data::{Actions, Dataset, Trajectory};
+use optinf_framework::em::{
+    EStep, EmWarning, PreparedData, Silent, data_warnings, e_step_into, m_step, run_em_prepared,
+};
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::model::ModelParameters;
@@ -301,6 +303,43 @@ fn mix(new: &ModelParameters, old: &ModelParameters, alpha: f64) -> ModelParamet
     }
 }
 
+/// The EM iterations of a damped update: what `run_em_prepared` does with a tolerance of 0 (the
+/// initial E-step, then an M-step and an E-step per iteration, stopping early when the RL weights
+/// are all zero), without the last E-step, whose log-likelihood is of the undamped model that
+/// the damping replaces at once (the loop scores the damped model instead). The model's
+/// parameters and the warnings (the data's, then each M-step's, each subject once) are the same
+/// bits as `run_em_prepared` gives. Like it, a stop request ends the update after an E-step.
+fn damped_em_update(
+    model: &mut OptionModel,
+    data: &PreparedData,
+    weights: &optinf_framework::weighter::RlWeights,
+    em: &EmSpec,
+) -> Result<Vec<EmWarning>> {
+    em.validate()?;
+    let mut warnings: Vec<EmWarning> = Vec::new();
+    let push = |list: &mut Vec<EmWarning>, w: EmWarning| {
+        if !list.iter().any(|x| x.same_subject(&w)) {
+            list.push(w);
+        }
+    };
+    for w in data_warnings(model, data, Some(weights)) {
+        push(&mut warnings, w);
+    }
+    let mut estep = EStep::default();
+    for iteration in 0..em.iterations {
+        e_step_into(model, data, &mut estep)?;
+        optinf_framework::interrupt::check(|| format!("EM iteration {iteration}"))?;
+        let m = m_step(model, data, &estep.posteriors, Some(weights), em)?;
+        for w in m.warnings {
+            push(&mut warnings, w);
+        }
+        if m.skipped {
+            break;
+        }
+    }
+    Ok(warnings)
+}
+
 /// Runs the loop; returns every iteration's report.
 pub fn run_rl(
     model: &mut OptionModel,
@@ -343,16 +382,43 @@ impl RlProgress {
         observation_space: &optinf_framework::Space,
         action_space: &optinf_framework::Space,
     ) -> Result<serde_json::Value> {
-        let recent = self
-            .recent
-            .iter()
-            .map(|eps| {
-                Ok(
-                    Dataset::new(observation_space.clone(), action_space.clone(), eps.clone())?
-                        .to_json_string(),
-                )
-            })
-            .collect::<Result<Vec<String>>>()?;
+        self.to_json_cached(
+            observation_space,
+            action_space,
+            &mut ProgressJsonCache::default(),
+        )
+    }
+
+    /// [`RlProgress::to_json`], with the JSON of each iteration's episodes taken from `cache`
+    /// when the cache holds the same episodes (bit for bit) from an earlier call, so that a loop
+    /// writing a checkpoint after every iteration writes each iteration's episodes to JSON once
+    /// instead of once per iteration they stay in the batch. The result is the same.
+    pub fn to_json_cached(
+        &self,
+        observation_space: &optinf_framework::Space,
+        action_space: &optinf_framework::Space,
+        cache: &mut ProgressJsonCache,
+    ) -> Result<serde_json::Value> {
+        let mut kept = Vec::with_capacity(self.recent.len());
+        let mut recent = Vec::with_capacity(self.recent.len());
+        for eps in &self.recent {
+            let hit = cache
+                .entries
+                .iter()
+                .position(|(cached, _)| same_episodes(cached, eps));
+            let entry = match hit {
+                Some(i) => cache.entries.swap_remove(i),
+                None => {
+                    let json =
+                        Dataset::new(observation_space.clone(), action_space.clone(), eps.clone())?
+                            .to_json_string();
+                    (eps.clone(), json)
+                }
+            };
+            recent.push(entry.1.clone());
+            kept.push(entry);
+        }
+        cache.entries = kept;
         Ok(serde_json::json!({"reports": self.reports, "recent": recent}))
     }
 
@@ -380,6 +446,42 @@ impl RlProgress {
                 .unwrap_or_default();
         Ok(RlProgress { reports, recent })
     }
+}
+
+/// The JSON of the episode sets of earlier [`RlProgress::to_json_cached`] calls, with the
+/// episodes it was made from.
+#[derive(Debug, Clone, Default)]
+pub struct ProgressJsonCache {
+    entries: Vec<(Vec<Trajectory>, String)>,
+}
+
+/// Whether two episode sets are the same bit for bit (so that their JSON is the same: `==` on
+/// numbers would call 0 and −0 equal).
+fn same_episodes(a: &[Trajectory], b: &[Trajectory]) -> bool {
+    let bits = |x: &[f64], y: &[f64]| {
+        x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+    };
+    let opt_bits = |x: Option<&[f64]>, y: Option<&[f64]>| match (x, y) {
+        (None, None) => true,
+        (Some(x), Some(y)) => bits(x, y),
+        _ => false,
+    };
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            x.states().shape() == y.states().shape()
+                && bits(x.states().as_slice(), y.states().as_slice())
+                && match (x.actions(), y.actions()) {
+                    (Actions::Discrete(p), Actions::Discrete(q)) => p == q,
+                    (Actions::Continuous(p), Actions::Continuous(q)) => {
+                        p.shape() == q.shape() && bits(p.as_slice(), q.as_slice())
+                    }
+                    _ => false,
+                }
+                && opt_bits(x.rewards(), y.rewards())
+                && opt_bits(x.final_state(), y.final_state())
+                && x.terminated() == y.terminated()
+                && x.latent() == y.latent()
+        })
 }
 
 /// Runs the loop from `progress` (the iterations it holds are done), calling `checkpoint` after
@@ -456,27 +558,31 @@ pub fn run_rl_from(
             diagnostics.insert("skipped".into(), 1.0);
         }
         let before = model.snapshot();
-        let update = EmSpec {
-            // A skipped update scores the batch (EM's initial E-step) and changes nothing.
-            iterations: if skip { 0 } else { em.iterations },
-            ..em.clone()
-        };
-        let mut outcome =
-            run_em(model, &batch, Some(&weights), &update, &mut Silent).map_err(at)?;
-        if settings.damping < 1.0 && !skip {
+        // The batch's features, computed once for the update and the score of the damped model
+        // (they depend on the feature graph only, which an update does not change).
+        let prepared = PreparedData::new(model, &batch).map_err(at)?;
+        weights.check(&batch, "RL weights").map_err(at)?;
+        let (log_likelihood, warnings) = if settings.damping < 1.0 && !skip {
+            let warnings = damped_em_update(model, &prepared, &weights, &em).map_err(at)?;
             let after = model.snapshot();
             model
                 .restore(&mix(&after, &before, settings.damping))
                 .map_err(at)?;
             // Score the batch under the damped model that the next iteration samples from.
-            let prepared = optinf_framework::em::PreparedData::new(model, &batch).map_err(at)?;
             let ll = optinf_framework::em::e_step(model, &prepared)
                 .map_err(at)?
                 .log_likelihood;
-            if let Some(last) = outcome.history.last_mut() {
-                last.log_likelihood = ll;
-            }
-        }
+            (ll, warnings)
+        } else {
+            let update = EmSpec {
+                // A skipped update scores the batch (EM's initial E-step) and changes nothing.
+                iterations: if skip { 0 } else { em.iterations },
+                ..em.clone()
+            };
+            let outcome = run_em_prepared(model, &prepared, Some(&weights), &update, &mut Silent)
+                .map_err(at)?;
+            (outcome.log_likelihood(), outcome.warnings)
+        };
         let mut pruned = Vec::new();
         if let Some(keep) =
             pruning.and_then(|p| p.keep(&training.option_usage).map(|keep| (p, keep)))
@@ -515,10 +621,10 @@ pub fn run_rl_from(
             iteration: l + 1,
             training,
             diagnostics,
-            log_likelihood: outcome.log_likelihood(),
+            log_likelihood,
             evaluation,
             seconds: elapsed_before + start.elapsed().as_secs_f64(),
-            warnings: std::mem::take(&mut outcome.warnings),
+            warnings,
             pruned,
         };
         observer.observe(&report)?;

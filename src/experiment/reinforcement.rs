@@ -8,7 +8,7 @@ use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{Registry, WeighterContext, split_kind};
 use optinf_framework::spec::AutoStrategy;
 use optinf_framework::{Dataset, ModelSpec, OptionModel, Space};
-use optinf_rl::rl_loop::{Pruning, RlIteration, RlProgress, run_rl_from};
+use optinf_rl::rl_loop::{ProgressJsonCache, Pruning, RlIteration, RlProgress, run_rl_from};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
@@ -215,12 +215,14 @@ pub fn run_job_checkpointed(
         progress = RlProgress::from_json(&v["progress"])?;
     }
     let (obs, act) = (env.observation_space(), env.action_space());
+    // Each iteration's episodes are written to JSON once while they stay in the batch.
+    let mut json_cache = ProgressJsonCache::default();
     let mut save = |p: &RlProgress,
                     m: &OptionModel,
                     w: &dyn optinf_framework::Weighter|
      -> Result<()> {
         if let Some(path) = checkpoint {
-            let v = json!({"model": m.to_json_string(), "weighter_state": w.state(), "progress": p.to_json(&obs, &act)?});
+            let v = json!({"model": m.to_json_string(), "weighter_state": w.state(), "progress": p.to_json_cached(&obs, &act, &mut json_cache)?});
             optinf_framework::io::write_atomic(
                 path,
                 v.to_string().as_bytes(),
