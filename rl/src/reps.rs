@@ -181,6 +181,63 @@ pub(crate) fn check_discount(
     }
 }
 
+/// Whether row `i` of `a` and row `j` of `b` hold the same bits (matrices of equal width).
+fn same_row(a: &DMatrix<f64>, i: usize, b: &DMatrix<f64>, j: usize) -> bool {
+    a.ncols() == b.ncols() && (0..a.ncols()).all(|c| a[(i, c)].to_bits() == b[(j, c)].to_bits())
+}
+
+/// φ(s_i) and φ(s'_i) of node `node` for every transition. A feature map works row by row
+/// (`FeatureMap::transform`), so the features of a next state that is also a state of the batch
+/// (s'_i = s_(i+1) inside a trajectory, or s'_i = s_i without a successor) are copied from φ
+/// rather than evaluated again; only the other next states (the final states) are evaluated.
+/// The result is the same as evaluating both matrices.
+fn state_and_next_features(
+    model: &dyn ModelView,
+    node: &str,
+    tr: &Transitions,
+    place: &str,
+) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+    let (states, next) = (tr.states(), tr.next_states());
+    let n = states.nrows();
+    // Where each next state's features come from: Ok(row of φ) or Err(row of the extra batch).
+    let mut source: Vec<std::result::Result<usize, usize>> = Vec::with_capacity(n);
+    let mut extra_rows = Vec::new();
+    for i in 0..n {
+        if i + 1 < n && same_row(next, i, states, i + 1) {
+            source.push(Ok(i + 1));
+        } else if same_row(next, i, states, i) {
+            source.push(Ok(i));
+        } else {
+            source.push(Err(extra_rows.len()));
+            extra_rows.push(i);
+        }
+    }
+    let phi = model.node_features(node, states, place)?;
+    let extra = if extra_rows.is_empty() {
+        DMatrix::zeros(0, phi.ncols())
+    } else {
+        let rows = DMatrix::from_fn(extra_rows.len(), next.ncols(), |r, c| {
+            next[(extra_rows[r], c)]
+        });
+        model.node_features(node, &rows, place)?
+    };
+    if extra.ncols() != phi.ncols() {
+        return Err(Error::input(
+            place,
+            format!(
+                "node `{node}` gave {} features for some states and {} for others",
+                phi.ncols(),
+                extra.ncols()
+            ),
+        ));
+    }
+    let next_phi = DMatrix::from_fn(n, phi.ncols(), |i, c| match source[i] {
+        Ok(r) => phi[(r, c)],
+        Err(e) => extra[(e, c)],
+    });
+    Ok((phi, next_phi))
+}
+
 /// The normalised value-feature differences Δφ_i of a batch, from the model's node `node`;
 /// with a `discount` γ, the discounted-with-resets form γ φ(s') − φ(s) + (1 − γ) φ̄_0.
 pub fn value_feature_differences(
@@ -202,8 +259,7 @@ pub fn value_feature_differences(
         .into());
     }
     let node_place = format!("{place}: value_features");
-    let phi = model.node_features(node, tr.states(), &node_place)?;
-    let next_phi = model.node_features(node, tr.next_states(), &node_place)?;
+    let (phi, next_phi) = state_and_next_features(model, node, tr, &node_place)?;
     if let Some(v) = phi.iter().chain(next_phi.iter()).find(|v| !v.is_finite()) {
         return Err(Error::input(
             place,
@@ -213,13 +269,28 @@ pub fn value_feature_differences(
     let Some(gamma) = discount else {
         return Ok(normalized_feature_differences(&phi, &next_phi));
     };
-    // φ̄_0: the mean features of the first state of every trajectory.
+    // φ̄_0: the mean features of the first state of every trajectory (rows of φ when the
+    // transitions stack the batch's trajectories, as they do).
     let d = batch.observation_space().dim();
     let mut starts = DMatrix::zeros(batch.len(), d);
     for (i, t) in batch.trajectories().iter().enumerate() {
         starts.row_mut(i).copy_from(&t.states().row(0));
     }
-    let phi0 = model.node_features(node, &starts, &node_place)?.row_mean();
+    let rows: Option<Vec<usize>> = (tr.trajectories() == batch.len())
+        .then(|| {
+            (0..batch.len())
+                .map(|i| {
+                    let r = tr.span(i).0;
+                    (r < tr.len() && same_row(tr.states(), r, &starts, i)).then_some(r)
+                })
+                .collect()
+        })
+        .flatten();
+    let phi0 = match rows {
+        Some(rows) => DMatrix::from_fn(rows.len(), phi.ncols(), |i, j| phi[(rows[i], j)]),
+        None => model.node_features(node, &starts, &node_place)?,
+    }
+    .row_mean();
     let mut target = next_phi * gamma;
     for mut row in target.row_iter_mut() {
         row += &phi0 * (1.0 - gamma);
