@@ -80,6 +80,32 @@ pub struct HiRepsSolution {
     pub binding: bool,
 }
 
+/// The weighted sums of one pass over the samples at (η, ξ, v), unnormalised except `wi`
+/// (see [`HiRepsProblem::moments`]).
+struct Moments {
+    eta: f64,
+    xi: f64,
+    v: Vec<f64>,
+    with_xi: bool,
+    /// max ℓ_io.
+    m: f64,
+    /// Σ exp(ℓ_io − m).
+    s: f64,
+    ea: f64,
+    el: f64,
+    eaa: f64,
+    eal: f64,
+    ell: f64,
+    /// ŵ_i = Σ_o exp(ℓ_io − m) / s (empty without value features).
+    wi: Vec<f64>,
+    /// Σ_o exp(ℓ_io − m) a_io (empty without value features).
+    wa: Vec<f64>,
+    /// Σ_o exp(ℓ_io − m) λ_io (empty without value features).
+    wl: Vec<f64>,
+    /// Σ_i ŵ_i Δφ_i.
+    ephi: DVector<f64>,
+}
+
 /// ℓ_io and m; entries with λ = −∞ are −∞ (weight 0).
 struct HiExponents {
     ell: DMatrix<f64>,
@@ -267,8 +293,18 @@ impl HiRepsProblem<'_> {
         with_xi: bool,
         hessian: bool,
     ) -> (f64, Vec<f64>, Option<DMatrix<f64>>) {
+        let moments = self.moments(eta, xi, v, with_xi);
+        let (value, grad) = self.value_and_gradient(&moments);
+        let h = hessian.then(|| self.hessian(&moments));
+        (value, grad, h)
+    }
+
+    /// The pass over the samples behind [`HiRepsProblem::derivatives`]: the weighted moments of
+    /// a_io and λ_io (the second moments too, which only the Hessian reads: they cost a few
+    /// multiplications beside the exponential, and keeping them lets a Newton step take the
+    /// Hessian at the point its line search accepted without a second pass).
+    fn moments(&self, eta: f64, xi: f64, v: &[f64], with_xi: bool) -> Moments {
         let n_s = self.rewards.len();
-        let n = n_s as f64;
         let k = self.log_resp.ncols();
         let m_f = v.len();
         let xi = if with_xi { xi } else { 0.0 };
@@ -290,59 +326,104 @@ impl HiRepsProblem<'_> {
         let features = m_f > 0;
         let len = if features { n_s } else { 0 };
         let (mut wi, mut wa, mut wl) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
+        // The exponentials of one option's column first, in a loop of plain arithmetic that the
+        // compiler vectorises; then the sums in the same order as ever, so the bits do not change.
+        let mut col_exp = vec![0.0; n_s];
         for o in 0..k {
+            // Column o of the column-major N × K matrix.
+            let lam_col = &self.log_resp.as_slice()[o * n_s..(o + 1) * n_s];
+            for ((x, d), lam) in col_exp.iter_mut().zip(&delta).zip(lam_col) {
+                // A term of λ = −∞ is skipped below; its argument is replaced by 0 here so that
+                // no −∞ · 0 is formed.
+                let arg = if *lam == f64::NEG_INFINITY {
+                    0.0
+                } else {
+                    d / eta + power * lam - m
+                };
+                *x = exp_neg(arg);
+            }
             for i in 0..n_s {
-                let lam = self.log_resp[(i, o)];
+                let lam = lam_col[i];
                 if lam == f64::NEG_INFINITY {
                     continue;
                 }
                 let a = delta[i] + xi * lam;
-                let e = exp_neg(delta[i] / eta + power * lam - m);
+                let e = col_exp[i];
                 s += e;
                 ea += e * a;
                 el += e * lam;
+                eaa += e * a * a;
+                eal += e * a * lam;
+                ell += e * lam * lam;
                 if features {
                     wi[i] += e;
-                }
-                if hessian {
-                    eaa += e * a * a;
-                    eal += e * a * lam;
-                    ell += e * lam * lam;
-                    if features {
-                        wa[i] += e * a;
-                        wl[i] += e * lam;
-                    }
+                    wa[i] += e * a;
+                    wl[i] += e * lam;
                 }
             }
         }
-        let l = m + (s / n).ln();
-        let (ea, el) = (ea / s, el / s);
         for w in wi.iter_mut() {
             *w /= s;
         }
         let ephi = weighted_feature_sum(self.dphi, &wi, features);
+        Moments {
+            eta,
+            xi,
+            v: v.to_vec(),
+            with_xi,
+            m,
+            s,
+            ea,
+            el,
+            eaa,
+            eal,
+            ell,
+            wi,
+            wa,
+            wl,
+            ephi,
+        }
+    }
+
+    /// g and its gradient from the moments of [`HiRepsProblem::moments`].
+    fn value_and_gradient(&self, mo: &Moments) -> (f64, Vec<f64>) {
+        let n = self.rewards.len() as f64;
+        let (eta, xi, v) = (mo.eta, mo.xi, &mo.v);
+        let l = mo.m + (mo.s / n).ln();
+        let (ea, el) = (mo.ea / mo.s, mo.el / mo.s);
         let reg: f64 = v.iter().map(|x| x * x).sum();
         let value = eta * self.epsilon + xi * self.kappa + eta * l + self.lambda_v * reg;
         let mut grad = vec![self.epsilon + l - ea / eta];
-        if with_xi {
+        if mo.with_xi {
             grad.push(self.kappa + el);
         }
-        grad.extend(ephi.iter().zip(v).map(|(e, x)| e + 2.0 * self.lambda_v * x));
-        if !hessian {
-            return (value, grad, None);
-        }
-        let (eaa, eal, ell) = (eaa / s, eal / s, ell / s);
-        for w in wa.iter_mut().chain(wl.iter_mut()) {
-            *w /= s;
-        }
-        let off = if with_xi { 2 } else { 1 };
+        grad.extend(
+            mo.ephi
+                .iter()
+                .zip(v)
+                .map(|(e, x)| e + 2.0 * self.lambda_v * x),
+        );
+        (value, grad)
+    }
+
+    /// The Hessian from the moments of [`HiRepsProblem::moments`].
+    fn hessian(&self, mo: &Moments) -> DMatrix<f64> {
+        let (eta, s, ephi) = (mo.eta, mo.s, &mo.ephi);
+        let m_f = mo.v.len();
+        let features = m_f > 0;
+        let (ea, el) = (mo.ea / s, mo.el / s);
+        let (eaa, eal, ell) = (mo.eaa / s, mo.eal / s, mo.ell / s);
+        let wa: Vec<f64> = mo.wa.iter().map(|w| w / s).collect();
+        let wl: Vec<f64> = mo.wl.iter().map(|w| w / s).collect();
+        let wi = &mo.wi;
+        let off = if mo.with_xi { 2 } else { 1 };
         let dim = off + m_f;
         let mut h = DMatrix::zeros(dim, dim);
         // E[y yᵀ] − E[y] E[y]ᵀ, y = (b = −a/η, λ, Δφ).
         let (eb, ebb) = (-ea / eta, eaa / (eta * eta));
         h[(0, 0)] = ebb - eb * eb;
         let ebphi = weighted_feature_sum(self.dphi, &wa, features) / -eta;
-        if with_xi {
+        if mo.with_xi {
             let ebl = -eal / eta;
             h[(0, 1)] = ebl - eb * el;
             h[(1, 0)] = h[(0, 1)];
@@ -379,7 +460,7 @@ impl HiRepsProblem<'_> {
         for j in 0..m_f {
             h[(off + j, off + j)] += 2.0 * self.lambda_v;
         }
-        (value, grad, Some(h))
+        h
     }
 
     /// Newton on (η, \[ξ,\] v) from `x0` (natural variables), within the bounds of η and ξ.
@@ -399,10 +480,27 @@ impl HiRepsProblem<'_> {
         }
         lower.extend(std::iter::repeat_n(f64::NEG_INFINITY, m));
         upper.extend(std::iter::repeat_n(f64::INFINITY, m));
+        // The moments of the last point: Newton asks for the Hessian at the point its line
+        // search has just evaluated, which then costs no second pass over the samples.
+        let mut last: Option<(Vec<f64>, Moments)> = None;
         newton(
             |x: &[f64], hess: bool| {
-                let xi = if with_xi { x[1] } else { 0.0 };
-                self.derivatives(x[0], xi, &x[off..], with_xi, hess)
+                let entry = match last.take() {
+                    Some((y, mo))
+                        if y.len() == x.len()
+                            && y.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits()) =>
+                    {
+                        (y, mo)
+                    }
+                    _ => {
+                        let xi = if with_xi { x[1] } else { 0.0 };
+                        (x.to_vec(), self.moments(x[0], xi, &x[off..], with_xi))
+                    }
+                };
+                let (value, grad) = self.value_and_gradient(&entry.1);
+                let h = hess.then(|| self.hessian(&entry.1));
+                last = Some(entry);
+                (value, grad, h)
             },
             x0,
             &lower,
