@@ -636,3 +636,72 @@ pub fn run_rl_from(
     }
     Ok(reports)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use optinf_framework::Space;
+    use optinf_framework::data::Latent;
+
+    fn episode(states: &[f64], reward: f64) -> Trajectory {
+        let t = states.len();
+        Trajectory::new(
+            DMatrix::from_column_slice(t, 1, states),
+            Actions::Discrete(vec![1; t]),
+        )
+        .unwrap()
+        .with_rewards(vec![reward; t])
+        .unwrap()
+        .with_latent(Latent {
+            options: vec![0; t],
+            terminations: vec![true; t],
+        })
+        .unwrap()
+    }
+
+    /// The cached JSON is the uncached JSON at every step of a loop: episodes added, dropped,
+    /// stripped of their latent paths (pruning), and a reward whose only change is the sign of
+    /// a zero (equal under `==`, not in JSON).
+    #[test]
+    fn cached_progress_json_is_the_uncached_json() {
+        let (obs, act) = (Space::discrete(3), Space::discrete(2));
+        let mut cache = ProgressJsonCache::default();
+        let mut progress = RlProgress::default();
+        let check = |p: &RlProgress, cache: &mut ProgressJsonCache| {
+            let cached = p.to_json_cached(&obs, &act, cache).unwrap();
+            assert_eq!(cached, p.to_json(&obs, &act).unwrap());
+            cached
+        };
+        for l in 0..4 {
+            if progress.recent.len() == 2 {
+                progress.recent.pop_front();
+            }
+            progress
+                .recent
+                .push_back(vec![episode(&[0.0, 1.0], l as f64), episode(&[2.0], -1.0)]);
+            check(&progress, &mut cache);
+        }
+        let inner = |v: &serde_json::Value| -> String {
+            v["recent"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|s| s.as_str().unwrap().to_string())
+                .collect()
+        };
+        assert!(inner(&check(&progress, &mut cache)).contains("\"options\""));
+        for eps in progress.recent.iter_mut() {
+            for t in eps.iter_mut() {
+                *t = t.clone().without_latent();
+            }
+        }
+        let stripped = check(&progress, &mut cache);
+        assert!(!inner(&stripped).contains("\"options\""));
+        progress.recent.back_mut().unwrap()[1] = episode(&[2.0], 0.0);
+        let plus = check(&progress, &mut cache);
+        progress.recent.back_mut().unwrap()[1] = episode(&[2.0], -0.0);
+        let minus = check(&progress, &mut cache);
+        assert_ne!(plus, minus);
+    }
+}
