@@ -11,8 +11,10 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
-use optinf_framework::data::{Dataset, Trajectory};
-use optinf_framework::em::{EmWarning, Silent, run_em};
+use optinf_framework::data::{Actions, Dataset, Trajectory};
+use optinf_framework::em::{
+    EStep, EmWarning, PreparedData, Silent, data_warnings, e_step_into, m_step, run_em_prepared,
+};
 use optinf_framework::env::Environment;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::model::ModelParameters;
@@ -329,6 +331,43 @@ fn mix(new: &ModelParameters, old: &ModelParameters, alpha: f64) -> ModelParamet
     }
 }
 
+/// The EM iterations of a damped update: what `run_em_prepared` does with a tolerance of 0 (the
+/// initial E-step, then an M-step and an E-step per iteration, stopping early when the RL weights
+/// are all zero), without the last E-step, whose log-likelihood is of the undamped model that
+/// the damping replaces at once (the loop scores the damped model instead). The model's
+/// parameters and the warnings (the data's, then each M-step's, each subject once) are the same
+/// bits as `run_em_prepared` gives. Like it, a stop request ends the update after an E-step.
+fn damped_em_update(
+    model: &mut OptionModel,
+    data: &PreparedData,
+    weights: &optinf_framework::weighter::RlWeights,
+    em: &EmSpec,
+) -> Result<Vec<EmWarning>> {
+    em.validate()?;
+    let mut warnings: Vec<EmWarning> = Vec::new();
+    let push = |list: &mut Vec<EmWarning>, w: EmWarning| {
+        if !list.iter().any(|x| x.same_subject(&w)) {
+            list.push(w);
+        }
+    };
+    for w in data_warnings(model, data, Some(weights)) {
+        push(&mut warnings, w);
+    }
+    let mut estep = EStep::default();
+    for iteration in 0..em.iterations {
+        e_step_into(model, data, &mut estep)?;
+        optinf_framework::interrupt::check(|| format!("EM iteration {iteration}"))?;
+        let m = m_step(model, data, &estep.posteriors, Some(weights), em)?;
+        for w in m.warnings {
+            push(&mut warnings, w);
+        }
+        if m.skipped {
+            break;
+        }
+    }
+    Ok(warnings)
+}
+
 /// Runs the loop; returns every iteration's report.
 pub fn run_rl(
     model: &mut OptionModel,
@@ -371,16 +410,43 @@ impl RlProgress {
         observation_space: &optinf_framework::Space,
         action_space: &optinf_framework::Space,
     ) -> Result<serde_json::Value> {
-        let recent = self
-            .recent
-            .iter()
-            .map(|eps| {
-                Ok(
-                    Dataset::new(observation_space.clone(), action_space.clone(), eps.clone())?
-                        .to_json_string(),
-                )
-            })
-            .collect::<Result<Vec<String>>>()?;
+        self.to_json_cached(
+            observation_space,
+            action_space,
+            &mut ProgressJsonCache::default(),
+        )
+    }
+
+    /// [`RlProgress::to_json`], with the JSON of each iteration's episodes taken from `cache`
+    /// when the cache holds the same episodes (bit for bit) from an earlier call, so that a loop
+    /// writing a checkpoint after every iteration writes each iteration's episodes to JSON once
+    /// instead of once per iteration they stay in the batch. The result is the same.
+    pub fn to_json_cached(
+        &self,
+        observation_space: &optinf_framework::Space,
+        action_space: &optinf_framework::Space,
+        cache: &mut ProgressJsonCache,
+    ) -> Result<serde_json::Value> {
+        let mut kept = Vec::with_capacity(self.recent.len());
+        let mut recent = Vec::with_capacity(self.recent.len());
+        for eps in &self.recent {
+            let hit = cache
+                .entries
+                .iter()
+                .position(|(cached, _)| same_episodes(cached, eps));
+            let entry = match hit {
+                Some(i) => cache.entries.swap_remove(i),
+                None => {
+                    let json =
+                        Dataset::new(observation_space.clone(), action_space.clone(), eps.clone())?
+                            .to_json_string();
+                    (eps.clone(), json)
+                }
+            };
+            recent.push(entry.1.clone());
+            kept.push(entry);
+        }
+        cache.entries = kept;
         Ok(serde_json::json!({"reports": self.reports, "recent": recent}))
     }
 
@@ -408,6 +474,42 @@ impl RlProgress {
                 .unwrap_or_default();
         Ok(RlProgress { reports, recent })
     }
+}
+
+/// The JSON of the episode sets of earlier [`RlProgress::to_json_cached`] calls, with the
+/// episodes it was made from.
+#[derive(Debug, Clone, Default)]
+pub struct ProgressJsonCache {
+    entries: Vec<(Vec<Trajectory>, String)>,
+}
+
+/// Whether two episode sets are the same bit for bit (so that their JSON is the same: `==` on
+/// numbers would call 0 and −0 equal).
+fn same_episodes(a: &[Trajectory], b: &[Trajectory]) -> bool {
+    let bits = |x: &[f64], y: &[f64]| {
+        x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+    };
+    let opt_bits = |x: Option<&[f64]>, y: Option<&[f64]>| match (x, y) {
+        (None, None) => true,
+        (Some(x), Some(y)) => bits(x, y),
+        _ => false,
+    };
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(x, y)| {
+            x.states().shape() == y.states().shape()
+                && bits(x.states().as_slice(), y.states().as_slice())
+                && match (x.actions(), y.actions()) {
+                    (Actions::Discrete(p), Actions::Discrete(q)) => p == q,
+                    (Actions::Continuous(p), Actions::Continuous(q)) => {
+                        p.shape() == q.shape() && bits(p.as_slice(), q.as_slice())
+                    }
+                    _ => false,
+                }
+                && opt_bits(x.rewards(), y.rewards())
+                && opt_bits(x.final_state(), y.final_state())
+                && x.terminated() == y.terminated()
+                && x.latent() == y.latent()
+        })
 }
 
 /// Runs the loop from `progress` (the iterations it holds are done), calling `checkpoint` after
@@ -485,27 +587,31 @@ pub fn run_rl_from(
             diagnostics.insert("skipped".into(), 1.0);
         }
         let before = model.snapshot();
-        let update = EmSpec {
-            // A skipped update scores the batch (EM's initial E-step) and changes nothing.
-            iterations: if skip { 0 } else { em.iterations },
-            ..em.clone()
-        };
-        let mut outcome =
-            run_em(model, &batch, Some(&weights), &update, &mut Silent).map_err(at)?;
-        if settings.damping < 1.0 && !skip {
+        // The batch's features, computed once for the update and the score of the damped model
+        // (they depend on the feature graph only, which an update does not change).
+        let prepared = PreparedData::new(model, &batch).map_err(at)?;
+        weights.check(&batch, "RL weights").map_err(at)?;
+        let (log_likelihood, warnings) = if settings.damping < 1.0 && !skip {
+            let warnings = damped_em_update(model, &prepared, &weights, &em).map_err(at)?;
             let after = model.snapshot();
             model
                 .restore(&mix(&after, &before, settings.damping))
                 .map_err(at)?;
             // Score the batch under the damped model that the next iteration samples from.
-            let prepared = optinf_framework::em::PreparedData::new(model, &batch).map_err(at)?;
             let ll = optinf_framework::em::e_step(model, &prepared)
                 .map_err(at)?
                 .log_likelihood;
-            if let Some(last) = outcome.history.last_mut() {
-                last.log_likelihood = ll;
-            }
-        }
+            (ll, warnings)
+        } else {
+            let update = EmSpec {
+                // A skipped update scores the batch (EM's initial E-step) and changes nothing.
+                iterations: if skip { 0 } else { em.iterations },
+                ..em.clone()
+            };
+            let outcome = run_em_prepared(model, &prepared, Some(&weights), &update, &mut Silent)
+                .map_err(at)?;
+            (outcome.log_likelihood(), outcome.warnings)
+        };
         let mut pruned = Vec::new();
         if let Some(p) = pruning {
             p.advance(&mut low, &training.option_usage);
@@ -550,10 +656,10 @@ pub fn run_rl_from(
             iteration: l + 1,
             training,
             diagnostics,
-            log_likelihood: outcome.log_likelihood(),
+            log_likelihood,
             evaluation,
             seconds: elapsed_before + start.elapsed().as_secs_f64(),
-            warnings: std::mem::take(&mut outcome.warnings),
+            warnings,
             pruned,
         };
         observer.observe(&report)?;
@@ -564,4 +670,73 @@ pub fn run_rl_from(
         RlProgress { reports, recent } = progress;
     }
     Ok(reports)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use optinf_framework::Space;
+    use optinf_framework::data::Latent;
+
+    fn episode(states: &[f64], reward: f64) -> Trajectory {
+        let t = states.len();
+        Trajectory::new(
+            DMatrix::from_column_slice(t, 1, states),
+            Actions::Discrete(vec![1; t]),
+        )
+        .unwrap()
+        .with_rewards(vec![reward; t])
+        .unwrap()
+        .with_latent(Latent {
+            options: vec![0; t],
+            terminations: vec![true; t],
+        })
+        .unwrap()
+    }
+
+    /// The cached JSON is the uncached JSON at every step of a loop: episodes added, dropped,
+    /// stripped of their latent paths (pruning), and a reward whose only change is the sign of
+    /// a zero (equal under `==`, not in JSON).
+    #[test]
+    fn cached_progress_json_is_the_uncached_json() {
+        let (obs, act) = (Space::discrete(3), Space::discrete(2));
+        let mut cache = ProgressJsonCache::default();
+        let mut progress = RlProgress::default();
+        let check = |p: &RlProgress, cache: &mut ProgressJsonCache| {
+            let cached = p.to_json_cached(&obs, &act, cache).unwrap();
+            assert_eq!(cached, p.to_json(&obs, &act).unwrap());
+            cached
+        };
+        for l in 0..4 {
+            if progress.recent.len() == 2 {
+                progress.recent.pop_front();
+            }
+            progress
+                .recent
+                .push_back(vec![episode(&[0.0, 1.0], l as f64), episode(&[2.0], -1.0)]);
+            check(&progress, &mut cache);
+        }
+        let inner = |v: &serde_json::Value| -> String {
+            v["recent"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|s| s.as_str().unwrap().to_string())
+                .collect()
+        };
+        assert!(inner(&check(&progress, &mut cache)).contains("\"options\""));
+        for eps in progress.recent.iter_mut() {
+            for t in eps.iter_mut() {
+                *t = t.clone().without_latent();
+            }
+        }
+        let stripped = check(&progress, &mut cache);
+        assert!(!inner(&stripped).contains("\"options\""));
+        progress.recent.back_mut().unwrap()[1] = episode(&[2.0], 0.0);
+        let plus = check(&progress, &mut cache);
+        progress.recent.back_mut().unwrap()[1] = episode(&[2.0], -0.0);
+        let minus = check(&progress, &mut cache);
+        assert_ne!(plus, minus);
+    }
 }
