@@ -137,7 +137,7 @@ pub struct AutoOptions {
     pub merge_kl: f64,
     /// `prune_merge` in reinforcement learning: an option is removed once its share of the
     /// steps was below `prune_mass` in each of this many iterations in a row since the model
-    /// last changed: an integer ≥ 1. Default 5. (Imitation does not read it.)
+    /// last changed: an integer ≥ 1. Default 1. (Imitation does not read it.)
     #[serde(default = "default_patience")]
     #[schemars(range(min = 1))]
     pub patience: usize,
@@ -156,7 +156,7 @@ fn default_merge_kl() -> f64 {
     0.05
 }
 fn default_patience() -> usize {
-    5
+    1
 }
 
 impl AutoOptions {
@@ -203,7 +203,7 @@ impl AutoOptions {
         }
         if self.patience == 0 {
             return Err(bad(
-                "`patience` 0 must be a whole number ≥ 1 (default 5: iterations in a row below `prune_mass`)"
+                "`patience` 0 must be a whole number ≥ 1 (default 1: iterations in a row below `prune_mass`)"
                     .into(),
             ));
         }
