@@ -101,20 +101,25 @@ fn the_kept_options_are_called_as_the_old_activation_called_them() {
     }
 }
 
+/// A `Restrict` for the tests of the keep rule, which builds no model.
+fn never_builds(
+    _: &OptionModel,
+    _: &Dataset,
+    _: &[usize],
+) -> optinf_framework::Result<OptionModel> {
+    Err(optinf_framework::Error::input(
+        "test",
+        "keep() does not build models",
+    ))
+}
+
 #[test]
 fn options_below_the_usage_threshold_go_while_the_floor_allows() {
-    let restrict =
-        |_: &OptionModel, _: &Dataset, _: &[usize]| -> optinf_framework::Result<OptionModel> {
-            Err(optinf_framework::Error::input(
-                "test",
-                "keep() does not build models",
-            ))
-        };
     let pruning = |min_options| Pruning {
         min_usage: 0.02,
         patience: 1,
         min_options,
-        restrict: &restrict,
+        restrict: &never_builds,
     };
     let keep = |p: &Pruning<'_>, usage: &[f64]| {
         let mut low = vec![0; usage.len()];
@@ -136,18 +141,11 @@ fn options_below_the_usage_threshold_go_while_the_floor_allows() {
 
 #[test]
 fn an_option_goes_only_after_patience_iterations_in_a_row_below_the_threshold() {
-    let restrict =
-        |_: &OptionModel, _: &Dataset, _: &[usize]| -> optinf_framework::Result<OptionModel> {
-            Err(optinf_framework::Error::input(
-                "test",
-                "keep() does not build models",
-            ))
-        };
     let p = Pruning {
         min_usage: 0.02,
         patience: 3,
         min_options: 1,
-        restrict: &restrict,
+        restrict: &never_builds,
     };
     let mut low = vec![0; 3];
     let (rare, used) = ([0.6, 0.39, 0.01], [0.6, 0.37, 0.03]);

@@ -611,19 +611,24 @@ fn bad_arrays_are_typed_errors_with_their_message() {
     }
 }
 
-/// `eta_for_kl` gives the minimiser of g over η for a fixed v: KL = ε there (∂g/∂η = ε − KL),
-/// above ε just below it, and g is not smaller a little to either side.
-#[test]
-fn eta_for_kl_is_the_minimiser_of_the_dual_over_eta() {
-    let s = synthetic(21, 300, 4, 3, 0.7);
-    let p = HiRepsProblem {
+/// The HiREPS problem of `s` with ε = 0.5 and an entropy bound that does not bind (κ = 10).
+fn loose_entropy_bound(s: &Synthetic) -> HiRepsProblem<'_> {
+    HiRepsProblem {
         rewards: &s.rewards,
         dphi: &s.dphi,
         log_resp: &s.log_resp,
         epsilon: 0.5,
         kappa: 10.0,
         lambda_v: 1e-6,
-    };
+    }
+}
+
+/// `eta_for_kl` gives the minimiser of g over η for a fixed v: KL = ε there (∂g/∂η = ε − KL),
+/// above ε just below it, and g is not smaller a little to either side.
+#[test]
+fn eta_for_kl_is_the_minimiser_of_the_dual_over_eta() {
+    let s = synthetic(21, 300, 4, 3, 0.7);
+    let p = loose_entropy_bound(&s);
     let v = [0.3, -0.2, 0.1, 0.0];
     let eta = p.eta_for_kl(1e-8, 0.0, &v);
     let kl = p.at(eta, 0.0, &v).kl;
@@ -642,14 +647,7 @@ fn eta_for_kl_is_the_minimiser_of_the_dual_over_eta() {
 #[test]
 fn an_unconverged_solution_that_breaks_the_kl_bound_is_brought_back_inside_it() {
     let s = synthetic(22, 400, 3, 2, 0.5);
-    let p = HiRepsProblem {
-        rewards: &s.rewards,
-        dphi: &s.dphi,
-        log_resp: &s.log_resp,
-        epsilon: 0.5,
-        kappa: 10.0,
-        lambda_v: 1e-6,
-    };
+    let p = loose_entropy_bound(&s);
     let v = [2.0, -1.0, 0.5];
     let failed = p.at(1e-6, 0.0, &v);
     assert!(failed.kl > 5.0, "KL {}", failed.kl);
