@@ -1,7 +1,8 @@
 //! Choosing the number of options automatically (`docs/algorithms.md#auto-options`), on data
 //! from known tabular option models (20 trajectories of 200 steps, distinct options). The
 //! measurement of the issue — K = 2, 3 and 5, 10 seeds, each strategy must find the true K on at
-//! least 8 — is `cargo test --release --test auto_options -- --ignored --nocapture` (minutes);
+//! least 8 — is `cargo test --release --test auto_options -- --ignored --nocapture` (about an
+//! hour; one `select` fit per seed gives the choices of both its criteria);
 //! the tests CI runs take K = 2 and 3 on two seeds each, where every strategy must be right. A
 //! spec's auto form must round-trip and be checked.
 
@@ -11,7 +12,7 @@ mod common;
 
 use optinf_framework::OptionModel;
 use optinf_framework::em::Silent;
-use optinf_framework::select::fit_auto;
+use optinf_framework::select::{AutoReport, fit_auto};
 use optinf_framework::space::Space;
 use serde_json::{Value, json};
 
@@ -55,15 +56,15 @@ fn auto_spec(strategy: &str, criterion: &str, seed: u64, max: usize) -> Value {
     })
 }
 
-/// The K each (strategy, criterion) chooses, with K_max = `max`, on data from the true K of
+/// The report of each (strategy, criterion) fit, with K_max = `max`, on data from the true K of
 /// each of `seeds`.
-fn chosen(
+fn reports(
     true_k: usize,
     strategy: &str,
     criterion: &str,
     max: usize,
     seeds: std::ops::Range<u64>,
-) -> Vec<usize> {
+) -> Vec<AutoReport> {
     let registry = optinf::registry().unwrap();
     let model = truth(true_k);
     seeds
@@ -75,34 +76,85 @@ fn chosen(
                     .unwrap();
             let fit = fit_auto(&spec, &registry, &data, &mut Silent).unwrap();
             assert_eq!(fit.model.options(), fit.report.chosen);
-            fit.report.chosen
+            fit.report
         })
         .collect()
 }
 
-/// The issue's bar: the true K on at least 8 of 10 seeds, for K = 2, 3, 5 and K_max = 8.
-fn measure(strategy: &str, criterion: &str) {
-    let mut failures = Vec::new();
-    for true_k in [2, 3, 5] {
-        let ks = chosen(true_k, strategy, criterion, 8, 0..10);
-        let right = ks.iter().filter(|k| **k == true_k).count();
-        eprintln!("{strategy}/{criterion}: true K = {true_k}: chosen {ks:?} ({right}/10)");
-        if right < 8 {
-            failures.push(format!("true K = {true_k}: chosen {ks:?}"));
-        }
-    }
-    assert!(failures.is_empty(), "{strategy}/{criterion}: {failures:?}");
+/// The K that held-out selection chooses from a `select` report's table (both criteria are in
+/// it, whichever decided): the smallest K whose summed held-out log-likelihood is within its
+/// standard error of the best (`docs/algorithms.md#auto-options`).
+fn held_out_choice(report: &AutoReport) -> usize {
+    let held: Vec<(usize, f64, f64)> = report
+        .candidates
+        .iter()
+        .map(|c| (c.options, c.held_out.unwrap(), c.held_out_se.unwrap()))
+        .collect();
+    let best = held.iter().map(|h| h.1).fold(f64::NEG_INFINITY, f64::max);
+    held.iter()
+        .find(|(_, score, se)| best - score <= *se)
+        .map_or(report.chosen, |h| h.0)
 }
 
-/// The CI check: the true K on each of two seeds, for K = 2 and 3 and K_max = 5.
+/// The BIC's choice from a `select` report's table.
+fn bic_choice(report: &AutoReport) -> usize {
+    report
+        .candidates
+        .iter()
+        .min_by(|a, b| a.bic.total_cmp(&b.bic))
+        .map_or(report.chosen, |c| c.options)
+}
+
+/// The issue's bar, for `name`'s choices `ks` of true K `true_k`: at least 8 of 10 right.
+fn tally(name: &str, true_k: usize, ks: &[usize], failures: &mut Vec<String>) {
+    let right = ks.iter().filter(|k| **k == true_k).count();
+    eprintln!("{name}: true K = {true_k}: chosen {ks:?} ({right}/10)");
+    if right < 8 {
+        failures.push(format!("{name}: true K = {true_k}: chosen {ks:?}"));
+    }
+}
+
+/// The issue's bar: the true K on at least 8 of 10 seeds, for K = 2, 3, 5 and K_max = 8. One
+/// `select` fit per seed gives both criteria's choices (it computes both tables).
+fn measure(strategy: &str) {
+    let mut failures = Vec::new();
+    for true_k in [2, 3, 5] {
+        let reports = reports(true_k, strategy, "bic", 8, 0..10);
+        if strategy == "select" {
+            let bic: Vec<usize> = reports.iter().map(bic_choice).collect();
+            let held: Vec<usize> = reports.iter().map(held_out_choice).collect();
+            tally("select/bic", true_k, &bic, &mut failures);
+            tally("select/held_out", true_k, &held, &mut failures);
+        } else {
+            let ks: Vec<usize> = reports.iter().map(|r| r.chosen).collect();
+            tally(strategy, true_k, &ks, &mut failures);
+        }
+    }
+    assert!(failures.is_empty(), "{failures:?}");
+}
+
+/// The CI check: the true K on each of two seeds, for K = 2 and 3 and K_max = 5. For `select`,
+/// the choice read from the report's table (as the measurement reads both criteria) is the
+/// choice the fit made.
 fn check(strategy: &str, criterion: &str) {
     for true_k in [2, 3] {
-        let ks = chosen(true_k, strategy, criterion, 5, 20..22);
+        let reports = reports(true_k, strategy, criterion, 5, 20..22);
+        let ks: Vec<usize> = reports.iter().map(|r| r.chosen).collect();
         assert_eq!(
             ks,
             vec![true_k; 2],
             "{strategy}/{criterion}, true K = {true_k}"
         );
+        if strategy == "select" {
+            let read = if criterion == "bic" {
+                bic_choice
+            } else {
+                held_out_choice
+            };
+            for r in &reports {
+                assert_eq!(read(r), r.chosen, "{criterion}: {}", r.table());
+            }
+        }
     }
 }
 
@@ -122,21 +174,15 @@ fn prune_and_merge_finds_the_true_number_of_options() {
 }
 
 #[test]
-#[ignore = "the 10-seed measurement (minutes): --ignored"]
-fn measure_selection_by_bic() {
-    measure("select", "bic");
-}
-
-#[test]
-#[ignore = "the 10-seed measurement (minutes): --ignored"]
-fn measure_selection_by_held_out_likelihood() {
-    measure("select", "held_out");
+#[ignore = "the 10-seed measurement (about an hour): --ignored"]
+fn measure_selection_by_bic_and_held_out_likelihood() {
+    measure("select");
 }
 
 #[test]
 #[ignore = "the 10-seed measurement (minutes): --ignored"]
 fn measure_prune_and_merge() {
-    measure("prune_merge", "bic");
+    measure("prune_merge");
 }
 
 #[test]
