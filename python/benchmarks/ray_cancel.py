@@ -9,8 +9,9 @@ A round is "missed" when some task is still running 10 s after the cancel.
 Usage: python python/benchmarks/ray_cancel.py [--rounds 60] [--mode once|repeat]
   once:   one ray.cancel per task (what optinf.ray did before)
   repeat: optinf.ray._cancel (again each second; force after its grace period)
-Measured 2026-12-18 on the project's 2-core VM with three busy loops beside it: once missed 2
-of 60 rounds, repeat 0 of 60.
+Measured 2026-12-18 on the project's 2-core VM with three busy loops beside it, with the first
+version of this script (its repeat mode a loop that re-sent the cancel each second, as `_cancel`
+does before its force): once missed 2 of 60 rounds, repeat 0 of 60.
 """
 
 import argparse
