@@ -237,15 +237,7 @@ fn em_recovers_both_linear_gaussian_sub_policies_and_never_lowers_the_likelihood
     let history: Vec<f64> = outcome.history.iter().map(|r| r.log_likelihood).collect();
     eprintln!("log-likelihood: {history:?}");
     assert!(history.len() > 3, "{history:?}");
-    for pair in history.windows(2) {
-        // Only rounding is allowed: 1e-12 relative (|L| ≈ 1e3).
-        assert!(
-            pair[1] >= pair[0] - 1e-12 * pair[0].abs(),
-            "log-likelihood decreased from {} to {} (history {history:?})",
-            pair[0],
-            pair[1]
-        );
-    }
+    assert_never_decreases(&history, "log-likelihood");
     let true_ll = log_likelihood(&truth, &data);
     assert!(
         outcome.log_likelihood() >= true_ll,
@@ -337,14 +329,10 @@ fn em_with_the_gain_rule_never_lowers_the_penalised_likelihood_and_reaches_the_s
     let (exact, exact_steps) = run(0.0);
     for gain_tolerance in [1e-3, 0.1, 0.5] {
         let (objective, steps) = run(gain_tolerance);
-        for pair in objective.windows(2) {
-            assert!(
-                pair[1] >= pair[0] - 1e-12 * pair[0].abs(),
-                "gain tolerance {gain_tolerance}: penalised log-likelihood decreased from {} to {}",
-                pair[0],
-                pair[1]
-            );
-        }
+        assert_never_decreases(
+            &objective,
+            &format!("gain tolerance {gain_tolerance}: penalised log-likelihood"),
+        );
         assert!(
             steps < exact_steps,
             "gain tolerance {gain_tolerance}: {steps} Newton steps, exact {exact_steps}"
@@ -356,5 +344,17 @@ fn em_with_the_gain_rule_never_lowers_the_penalised_likelihood_and_reaches_the_s
                 "default gain tolerance: {last} against the exact M-step's {reference}"
             );
         }
+    }
+}
+
+/// Each value of `history` is at least the one before, up to rounding (1e-12 relative).
+fn assert_never_decreases(history: &[f64], what: &str) {
+    for pair in history.windows(2) {
+        assert!(
+            pair[1] >= pair[0] - 1e-12 * pair[0].abs(),
+            "{what} decreased from {} to {} (history {history:?})",
+            pair[0],
+            pair[1]
+        );
     }
 }
