@@ -467,6 +467,7 @@ fn the_plugin_weighter_drives_the_rl_loop() {
         evaluation_every: 0,
         evaluation_episodes: 20,
         skip_unconverged: false,
+        restarts: None,
     };
     let reports = run_rl(
         &mut model,

@@ -20,8 +20,10 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A small reinforcement experiment: two learners × two seeds on the obstacle world, long
-/// enough (60 iterations) that an interrupt lands in the middle of it.
+/// A small reinforcement experiment: two learners × two seeds on the obstacle world, each with
+/// one initialisation and with restarts of the initialisation (`rl.restarts`: the candidates
+/// learn before the first checkpoint, and the choice must survive a resume), long enough (60
+/// iterations) that an interrupt lands in the middle of it.
 fn write_spec(dir: &Path, iterations: usize) -> PathBuf {
     let spec = json!({
         "name": "resume-check",
@@ -35,13 +37,17 @@ fn write_spec(dir: &Path, iterations: usize) -> PathBuf {
             "init": {"type": "perturb", "scale": 0.5}
         },
         "weighter": {"type": "lspi", "gamma": 0.99, "v": "max"},
-        "rl": {"iterations": iterations, "episodes": 20, "em_iterations": 1, "damping": 0.1, "reuse": 3},
+        "rl": {"iterations": iterations, "episodes": 20, "em_iterations": 1, "damping": 0.1, "reuse": 3, "restarts": null},
         "seeds": 2,
         "evaluation": {"rollouts": 10, "success": {"type": "terminated"}},
         "sweep": [{"name": "learner", "path": "/weighter", "values": [
             {"type": "lspi", "gamma": 0.99, "v": "max"},
             {"type": "q_learning", "gamma": 0.99, "v": "max"}
-        ], "labels": ["lspi", "q_learning"]}]
+        ], "labels": ["lspi", "q_learning"]},
+        {"name": "start", "path": "/rl/restarts", "values": [
+            null,
+            {"candidates": 2, "iterations": 8, "window": 3}
+        ], "labels": ["one", "restarts"]}]
     });
     let path = dir.join("spec.json");
     std::fs::write(&path, serde_json::to_string_pretty(&spec).unwrap()).unwrap();

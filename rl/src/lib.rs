@@ -65,6 +65,7 @@ pub mod lstdq;
 pub mod optim;
 pub mod q_learning;
 pub mod reps;
+pub mod restarts;
 pub mod transitions;
 
 use optinf_framework::data::Dataset;

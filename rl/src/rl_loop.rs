@@ -74,6 +74,12 @@ pub struct RlSettings {
     /// `skipped` = 1. Default false: every update is applied, as in the paper.
     #[serde(default)]
     pub skip_unconverged: bool,
+    /// Restarts of the initialisation ([`crate::restarts`], `docs/algorithms.md#rl-restarts`):
+    /// N initialisations learn for L₀ iterations each and the best goes on. Optional: absent,
+    /// the seed's initialisation alone. The experiment runner reads it (through
+    /// [`crate::restarts::choose_start`]); [`run_rl_from`] runs the one model it is given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restarts: Option<crate::restarts::RestartSettings>,
 }
 
 fn one() -> usize {
@@ -106,6 +112,9 @@ impl RlSettings {
                 "rl.reuse",
                 "must be at least 1 (1 uses only the newest samples)",
             ));
+        }
+        if let Some(r) = &self.restarts {
+            r.validate(self.iterations)?;
         }
         EmSpec {
             iterations: self.em_iterations,

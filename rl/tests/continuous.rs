@@ -107,6 +107,7 @@ fn run(weighter: &str, options: usize) -> (f64, f64) {
         evaluation_every: 0,
         evaluation_episodes: 20,
         skip_unconverged: false,
+        restarts: None,
     };
     let reports = run_rl(
         &mut model,

@@ -11,13 +11,14 @@ use optinf_framework::component::{
     ComponentContext, FitReport, Parametric, SampleWeights, SubPolicy,
 };
 use optinf_framework::data::{Action, Actions};
-use optinf_framework::em::initialize;
+use optinf_framework::em::initialize_restart;
 use optinf_framework::registry::{EnvironmentContext, Origin, Params, Registry};
 use optinf_framework::space::Space;
 use optinf_framework::spec::InitSpec;
 use optinf_framework::weighter::ModelView;
 use optinf_framework::{Dataset, OptionModel, Result, RlWeights, Weighter};
-use optinf_rl::rl_loop::{RlSettings, run_rl};
+use optinf_rl::restarts::{Candidate, Chosen, RestartSettings, choose_start};
+use optinf_rl::rl_loop::{RlIteration, RlProgress, RlSettings, run_rl, run_rl_from};
 use rand::Rng;
 use serde_json::{Value, json};
 
@@ -89,30 +90,21 @@ fn run_with(
     run_model(reg, sub_policy, w, seed, iterations, false).map(|(reports, _, _)| reports)
 }
 
-/// [`run_with`] with `skip_unconverged` set as given; also gives the initial and final model.
-fn run_model(
-    reg: &Registry,
-    sub_policy: &str,
-    w: &mut dyn Weighter,
-    seed: u64,
-    iterations: usize,
-    skip_unconverged: bool,
-) -> Result<(
-    Vec<optinf_rl::rl_loop::RlIteration>,
-    OptionModel,
-    OptionModel,
-)> {
-    let env_spec = json!({"map_text": MAP, "steps": 100});
-    let make_env = || {
-        reg.build_environment(
-            "grid",
-            &env_spec,
-            &EnvironmentContext {
-                place: "env".into(),
-            },
-        )
-    };
-    let env = make_env().unwrap();
+/// The 6×6 grid of these tests.
+fn grid_env(reg: &Registry) -> Result<Box<dyn optinf_framework::env::Environment>> {
+    reg.build_environment(
+        "grid",
+        &json!({"map_text": MAP, "steps": 100}),
+        &EnvironmentContext {
+            place: "env".into(),
+        },
+    )
+}
+
+/// The two-option model on the grid with sub-policies of `sub_policy`'s kind, initialised as
+/// restart `restart` of `seed` (restart 0 is what `initialize` gives).
+fn grid_model(reg: &Registry, sub_policy: &str, seed: u64, restart: usize) -> OptionModel {
+    let env = grid_env(reg).unwrap();
     let spec = json!({
         "options": 2,
         "activation": {"type": "tabular"},
@@ -127,9 +119,20 @@ fn run_model(
         Some(&env.action_space()),
     )
     .unwrap();
-    initialize(&mut model, None, &InitSpec::Perturb { scale: 0.5 }, seed).unwrap();
-    let initial = OptionModel::build(&model.to_spec(), reg, None, None).unwrap();
-    let settings = RlSettings {
+    initialize_restart(
+        &mut model,
+        None,
+        &InitSpec::Perturb { scale: 0.5 },
+        seed,
+        restart,
+    )
+    .unwrap();
+    model
+}
+
+/// The loop's settings of these tests.
+fn grid_settings(iterations: usize, skip_unconverged: bool) -> RlSettings {
+    RlSettings {
         iterations,
         episodes: 10,
         em_iterations: 1,
@@ -139,11 +142,140 @@ fn run_model(
         evaluation_every: 0,
         evaluation_episodes: 20,
         skip_unconverged,
-    };
+        restarts: None,
+    }
+}
+
+/// [`run_with`] with `skip_unconverged` set as given; also gives the initial and final model.
+fn run_model(
+    reg: &Registry,
+    sub_policy: &str,
+    w: &mut dyn Weighter,
+    seed: u64,
+    iterations: usize,
+    skip_unconverged: bool,
+) -> Result<(
+    Vec<optinf_rl::rl_loop::RlIteration>,
+    OptionModel,
+    OptionModel,
+)> {
+    let make_env = || grid_env(reg);
+    let mut model = grid_model(reg, sub_policy, seed, 0);
+    let initial = OptionModel::build(&model.to_spec(), reg, None, None).unwrap();
+    let settings = grid_settings(iterations, skip_unconverged);
     let reports = run_rl(&mut model, &make_env, w, &settings, seed, &mut |_: &_| {
         Ok(())
     })?;
     Ok((reports, initial, model))
+}
+
+/// Reports without their wall times (the only part of a report that is not a function of the
+/// seed).
+fn timeless(mut reports: Vec<RlIteration>) -> Vec<RlIteration> {
+    for r in &mut reports {
+        r.seconds = 0.0;
+    }
+    reports
+}
+
+/// Restarts of the initialisation (`docs/algorithms.md#rl-restarts`): each candidate's score is
+/// the mean training return of the last `window` of its L₀ iterations, run alone; the highest
+/// goes on; and its continuation is, report for report and bit for bit, the full run from its
+/// initialisation alone — including the evaluation schedule, which the shortened run must not
+/// change (L₀ = 4 is not a multiple of `evaluation_every` = 3).
+#[test]
+fn the_chosen_restart_goes_on_as_the_run_from_its_initialisation() {
+    let reg = registry();
+    let make_env = || grid_env(&reg);
+    let seed = 7;
+    let mut settings = grid_settings(8, false);
+    settings.evaluation_every = 3;
+    let restarts = RestartSettings {
+        candidates: 3,
+        iterations: 4,
+        window: 2,
+    };
+    let alone = |c: usize, iterations: usize| {
+        let mut model = grid_model(&reg, "categorical", seed, c);
+        let s = RlSettings {
+            iterations,
+            ..settings.clone()
+        };
+        let reports = run_rl(
+            &mut model,
+            &make_env,
+            &mut RewardToGo { beta: 5.0 },
+            &s,
+            seed,
+            &mut |_: &_| Ok(()),
+        )
+        .unwrap();
+        (reports, model)
+    };
+    let mut make = |c: usize| -> Result<Candidate> {
+        Ok(Candidate {
+            model: grid_model(&reg, "categorical", seed, c),
+            weighter: Box::new(RewardToGo { beta: 5.0 }),
+        })
+    };
+    let chosen = choose_start(&mut make, &make_env, &settings, &restarts, seed, None).unwrap();
+    let scores: Vec<f64> = (0..3)
+        .map(|c| {
+            let (reports, _) = alone(c, 8);
+            (reports[2].training.average_return + reports[3].training.average_return) / 2.0
+        })
+        .collect();
+    assert_eq!(chosen.report.scores, scores);
+    assert!(
+        scores[1] != scores[0] || scores[2] != scores[0],
+        "{scores:?}"
+    );
+    let best = (0..3)
+        .max_by(|a, b| scores[*a].total_cmp(&scores[*b]).then(b.cmp(a)))
+        .unwrap();
+    assert_eq!(chosen.report.chosen, best);
+    let Chosen {
+        mut candidate,
+        progress,
+        ..
+    } = chosen;
+    assert!(progress.reports[3].evaluation.is_none());
+    let reports = run_rl_from(
+        &mut candidate.model,
+        &make_env,
+        candidate.weighter.as_mut(),
+        &settings,
+        seed,
+        progress,
+        &mut |_: &RlIteration| Ok(()),
+        &mut |_: &RlProgress, _: &OptionModel, _: &dyn Weighter| Ok(()),
+        None,
+    )
+    .unwrap();
+    let (expected, model) = alone(best, 8);
+    assert_eq!(timeless(reports), timeless(expected));
+    assert_eq!(candidate.model.snapshot(), model.snapshot());
+}
+
+/// Out-of-range restart settings are refused before any work, naming the field.
+#[test]
+fn restart_settings_out_of_range_name_the_field() {
+    let cases = [
+        (0, 4, 2, "rl.restarts.candidates"),
+        (3, 8, 2, "rl.restarts.iterations"),
+        (3, 0, 1, "rl.restarts.iterations"),
+        (3, 4, 5, "rl.restarts.window"),
+    ];
+    for (candidates, iterations, window, place) in cases {
+        let mut settings = grid_settings(8, false);
+        settings.restarts = Some(RestartSettings {
+            candidates,
+            iterations,
+            window,
+        });
+        let e = settings.validate().unwrap_err().to_string();
+        assert!(e.contains(place), "{e}");
+    }
 }
 
 /// The reward-to-go weights, reported as those of a dual that did not converge.

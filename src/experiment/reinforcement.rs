@@ -3,11 +3,12 @@
 
 use std::time::Instant;
 
-use optinf_framework::em::initialize;
+use optinf_framework::em::initialize_restart;
 use optinf_framework::error::{Error, Result, SpecError};
 use optinf_framework::registry::{Registry, WeighterContext, split_kind};
 use optinf_framework::spec::AutoStrategy;
 use optinf_framework::{Dataset, ModelSpec, OptionModel, Space};
+use optinf_rl::restarts::{Candidate, RestartReport, choose_start};
 use optinf_rl::rl_loop::{ProgressJsonCache, Pruning, RlIteration, RlProgress, run_rl_from};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -42,6 +43,10 @@ pub struct RlRecord {
     pub warnings: Vec<String>,
     /// Wall time.
     pub seconds: f64,
+    /// The choice among the restarts of the initialisation (`rl.restarts`), when there were
+    /// any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restarts: Option<RestartReport>,
 }
 
 /// A job's summary.
@@ -151,6 +156,10 @@ pub fn pruning_of<'a>(
     }))
 }
 
+/// Why `rl.restarts` and `"options": {"auto": ...}` are refused together: the candidates'
+/// shortened runs would not prune at their last iteration as the full run does.
+pub const RESTARTS_WITH_PRUNING: &str = "restarts of the initialisation and pruning (`\"options\": {\"auto\": ...}`) cannot be combined yet: remove one of them";
+
 /// Runs one (variant, seed) job.
 pub fn run_job(
     registry: &Registry,
@@ -184,37 +193,86 @@ pub fn run_job_checkpointed(
     let make_env = || build_environment(registry, &spec.environment);
     let mut env = make_env()?;
     let model_spec: ModelSpec = OptionModel::spec_from_value(spec.model.clone(), "model")?;
-    let mut model = OptionModel::build(
-        &model_spec,
-        registry,
-        Some(&env.observation_space()),
-        Some(&env.action_space()),
-    )?;
-    initialize(&mut model, None, &model_spec.init, seed)?;
-    let (kind, params) = split_kind(&weighter_spec, "weighter", registry.weighters(), None)?;
-    let mut weighter = registry.build_weighter(
-        &kind,
-        &params,
-        &WeighterContext {
-            place: "weighter".into(),
-            options: model.options(),
-            observation_space: env.observation_space(),
-            action_space: env.action_space(),
-        },
-    )?;
-    let mut progress = RlProgress::default();
-    if let Some(path) = checkpoint.filter(|p| p.exists()) {
-        let text = optinf_framework::io::read_text(path)?;
-        let v: Value =
-            serde_json::from_str(&text).map_err(|e| Error::json(path.display().to_string(), &e))?;
-        let saved = OptionModel::parse_spec(
-            v["model"].as_str().unwrap_or_default(),
-            &path.display().to_string(),
+    // Candidate c of the restarts of the initialisation; candidate 0 is the seed's own.
+    let mut candidate = |c: usize| -> Result<Candidate> {
+        let mut model = OptionModel::build(
+            &model_spec,
+            registry,
+            Some(&env.observation_space()),
+            Some(&env.action_space()),
         )?;
-        model = OptionModel::build(&saved, registry, None, None)?;
-        weighter.restore_state(&v["weighter_state"])?;
-        progress = RlProgress::from_json(&v["progress"])?;
+        initialize_restart(&mut model, None, &model_spec.init, seed, c)?;
+        let (kind, params) = split_kind(&weighter_spec, "weighter", registry.weighters(), None)?;
+        let weighter = registry.build_weighter(
+            &kind,
+            &params,
+            &WeighterContext {
+                place: "weighter".into(),
+                options: model.options(),
+                observation_space: env.observation_space(),
+                action_space: env.action_space(),
+            },
+        )?;
+        Ok(Candidate { model, weighter })
+    };
+    // `"options": {"auto": ...}`: start with `max` options and prune unused ones while learning.
+    let restrict = |m: &OptionModel, batch: &Dataset, keep: &[usize]| {
+        optinf_framework::select::restrict_options(m, &model_spec, registry, keep, batch)
+    };
+    let pruning = pruning_of(&model_spec, &restrict)?;
+    if rl.restarts.is_some() && pruning.is_some() {
+        return Err(Error::from(SpecError::invalid(
+            "rl.restarts",
+            RESTARTS_WITH_PRUNING,
+        )));
     }
+    let mut restart_report: Option<RestartReport> = None;
+    let (mut model, mut weighter, progress) = match checkpoint.filter(|p| p.exists()) {
+        Some(path) => {
+            let text = optinf_framework::io::read_text(path)?;
+            let v: Value = serde_json::from_str(&text)
+                .map_err(|e| Error::json(path.display().to_string(), &e))?;
+            let saved = OptionModel::parse_spec(
+                v["model"].as_str().unwrap_or_default(),
+                &path.display().to_string(),
+            )?;
+            let Candidate { mut weighter, .. } = candidate(0)?;
+            weighter.restore_state(&v["weighter_state"])?;
+            if !v["restarts"].is_null() {
+                restart_report =
+                    Some(serde_json::from_value(v["restarts"].clone()).map_err(|e| {
+                        Error::input(path.display().to_string(), format!("restarts: {e}"))
+                    })?);
+            }
+            (
+                OptionModel::build(&saved, registry, None, None)?,
+                weighter,
+                RlProgress::from_json(&v["progress"])?,
+            )
+        }
+        None => match &rl.restarts {
+            Some(restarts) => {
+                let chosen = choose_start(
+                    &mut candidate,
+                    &make_env,
+                    &rl,
+                    restarts,
+                    seed,
+                    pruning.as_ref(),
+                )?;
+                restart_report = Some(chosen.report);
+                (
+                    chosen.candidate.model,
+                    chosen.candidate.weighter,
+                    chosen.progress,
+                )
+            }
+            None => {
+                let Candidate { model, weighter } = candidate(0)?;
+                (model, weighter, RlProgress::default())
+            }
+        },
+    };
     let (obs, act) = (env.observation_space(), env.action_space());
     // Each iteration's episodes are written to JSON once while they stay in the batch.
     let mut json_cache = ProgressJsonCache::default();
@@ -223,7 +281,7 @@ pub fn run_job_checkpointed(
                     w: &dyn optinf_framework::Weighter|
      -> Result<()> {
         if let Some(path) = checkpoint {
-            let v = json!({"model": m.to_json_string(), "weighter_state": w.state(), "progress": p.to_json_cached(&obs, &act, &mut json_cache)?});
+            let v = json!({"model": m.to_json_string(), "weighter_state": w.state(), "progress": p.to_json_cached(&obs, &act, &mut json_cache)?, "restarts": restart_report});
             optinf_framework::io::write_atomic(
                 path,
                 v.to_string().as_bytes(),
@@ -232,11 +290,6 @@ pub fn run_job_checkpointed(
         }
         Ok(())
     };
-    // `"options": {"auto": ...}`: start with `max` options and prune unused ones while learning.
-    let restrict = |m: &OptionModel, batch: &Dataset, keep: &[usize]| {
-        optinf_framework::select::restrict_options(m, &model_spec, registry, keep, batch)
-    };
-    let pruning = pruning_of(&model_spec, &restrict)?;
     let iterations = run_rl_from(
         &mut model,
         &make_env,
@@ -287,5 +340,6 @@ pub fn run_job_checkpointed(
         action_space,
         warnings,
         seconds: start.elapsed().as_secs_f64(),
+        restarts: restart_report,
     })
 }

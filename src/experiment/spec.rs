@@ -446,7 +446,16 @@ impl ExperimentSpec {
                         )
                         .into());
                     }
-                    Some(rl) => rl.validate()?,
+                    Some(rl) => {
+                        rl.validate()?;
+                        if rl.restarts.is_some() && self.model["options"].get("auto").is_some() {
+                            return Err(SpecError::invalid(
+                                "rl.restarts",
+                                super::reinforcement::RESTARTS_WITH_PRUNING,
+                            )
+                            .into());
+                        }
+                    }
                 }
             }
         }

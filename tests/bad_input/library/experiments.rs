@@ -77,6 +77,33 @@ pub fn cases() -> Vec<LibCase> {
             contains: &["exp-rl0.json", "episodes must be at least 1"],
         },
         LibCase {
+            name: "experiment: RL restarts that learn as long as the run",
+            run: || {
+                let mut s = with(imitation(), "/kind", json!("reinforcement"));
+                s["weighter"] = json!({"type": "lspi"});
+                s["rl"] = json!({"iterations": 3, "episodes": 2, "restarts": {"candidates": 2, "iterations": 3}});
+                experiment("exp-restarts.json", s)
+            },
+            expect: |e| matches!(e, Error::Spec(SpecError::Invalid { place, .. }) if place == "rl.restarts.iterations"),
+            contains: &["exp-restarts.json", "below rl.iterations = 3"],
+        },
+        LibCase {
+            name: "experiment: RL restarts with pruning",
+            run: || {
+                let mut s = with(imitation(), "/kind", json!("reinforcement"));
+                s["weighter"] = json!({"type": "lspi"});
+                s["model"]["options"] = json!({"auto": {"max": 4, "strategy": "prune_merge"}});
+                s["rl"] = json!({"iterations": 3, "episodes": 2, "restarts": {"candidates": 2, "iterations": 1, "window": 1}});
+                experiment("exp-restarts-prune.json", s)
+            },
+            expect: |e| matches!(e, Error::Spec(SpecError::Invalid { place, .. }) if place == "rl.restarts"),
+            contains: &[
+                "exp-restarts-prune.json",
+                "cannot be combined",
+                "remove one",
+            ],
+        },
+        LibCase {
             name: "experiment: sweep with a misspelt field",
             run: || {
                 let mut s = imitation();
