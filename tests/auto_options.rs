@@ -1,8 +1,9 @@
 //! Choosing the number of options automatically (`docs/algorithms.md#auto-options`), on data
 //! from known tabular option models (20 trajectories of 200 steps, distinct options). The
 //! measurement of the issue — K = 2, 3 and 5, 10 seeds, each strategy must find the true K on at
-//! least 8 — is `cargo test --release --test auto_options -- --ignored --nocapture` (about an
-//! hour; one `select` fit per seed gives the choices of both its criteria);
+//! least 8 — is `cargo test --release --test auto_options -- --ignored --nocapture` (10 minutes
+//! for `select` on two cores, 1.5 for `prune_merge`; one `select` fit per seed gives the choices
+//! of both its criteria);
 //! the tests CI runs take K = 2 and 3 on two seeds each, where every strategy must be right. A
 //! spec's auto form must round-trip and be checked.
 
@@ -174,7 +175,7 @@ fn prune_and_merge_finds_the_true_number_of_options() {
 }
 
 #[test]
-#[ignore = "the 10-seed measurement (about an hour): --ignored"]
+#[ignore = "the 10-seed measurement (about 10 minutes): --ignored"]
 fn measure_selection_by_bic_and_held_out_likelihood() {
     measure("select");
 }
