@@ -14,7 +14,7 @@ use optinf_framework::{OptionModel, Weighter};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::rl_loop::{EnvFactory, Pruning, RlProgress, RlSettings, run_rl_from};
+use crate::rl_loop::{EnvFactory, RlProgress, RlSettings, run_rl_from};
 
 /// `"restarts"` of the RL settings: how many initialisations to try and how long each learns
 /// before one is chosen; [`RestartSettings::validate`] refuses values out of range.
@@ -115,14 +115,14 @@ fn score(progress: &RlProgress, window: usize) -> f64 {
 /// index. The loop's settings are `settings` with L₀ iterations; an evaluation that only the
 /// shortened run would make (its last iteration) is dropped from the reports, so that they are
 /// those of the full run. Candidates run one after another; each one's episodes run in
-/// parallel as in the loop.
+/// parallel as in the loop. There is no pruning of options here: a shortened run would not prune
+/// at its last iteration L₀ as the full run does.
 pub fn choose_start(
     make: &mut dyn FnMut(usize) -> Result<Candidate>,
     make_env: &EnvFactory<'_>,
     settings: &RlSettings,
     restarts: &RestartSettings,
     seed: u64,
-    pruning: Option<&Pruning<'_>>,
 ) -> Result<Chosen> {
     restarts.validate(settings.iterations)?;
     let short = RlSettings {
@@ -151,7 +151,7 @@ pub fn choose_start(
                 }
                 Ok(())
             },
-            pruning,
+            None,
         )
         .map_err(|e| e.within(format!("restart candidate {c}")))?;
         if let Some(r) = last

@@ -218,7 +218,7 @@ fn the_chosen_restart_goes_on_as_the_run_from_its_initialisation() {
             weighter: Box::new(RewardToGo { beta: 5.0 }),
         })
     };
-    let chosen = choose_start(&mut make, &make_env, &settings, &restarts, seed, None).unwrap();
+    let chosen = choose_start(&mut make, &make_env, &settings, &restarts, seed).unwrap();
     let scores: Vec<f64> = (0..3)
         .map(|c| {
             let (reports, _) = alone(c, 8);

@@ -252,14 +252,7 @@ pub fn run_job_checkpointed(
         }
         None => match &rl.restarts {
             Some(restarts) => {
-                let chosen = choose_start(
-                    &mut candidate,
-                    &make_env,
-                    &rl,
-                    restarts,
-                    seed,
-                    pruning.as_ref(),
-                )?;
+                let chosen = choose_start(&mut candidate, &make_env, &rl, restarts, seed)?;
                 restart_report = Some(chosen.report);
                 (
                     chosen.candidate.model,
