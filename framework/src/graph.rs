@@ -3,7 +3,7 @@
 //! A node's `"input"` is one node name or a list of names; a list is the concatenation of those
 //! nodes' columns. `state` is the raw observation. Building refuses an unknown node, a cycle and an
 //! input-width mismatch, each with the node named; evaluation computes every node once per batch,
-//! in topological order.
+//! in topological order (or only the nodes some outputs depend on: [`FeatureGraph::needed_by`]).
 
 use std::collections::BTreeMap;
 
@@ -279,11 +279,46 @@ impl FeatureGraph {
 
     /// Evaluates every node on a `T × d` batch of states.
     pub fn evaluate(&self, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.evaluate_needed(states, &vec![true; self.nodes.len()])
+    }
+
+    /// Which feature nodes the outputs of `wanted` depend on, indexed like [`FeatureGraph::nodes`]:
+    /// each wanted node and, transitively, the nodes it reads (the state is always there).
+    pub fn needed_by(&self, wanted: &[NodeRef]) -> Vec<bool> {
+        let mut needed = vec![false; self.nodes.len()];
+        for r in wanted {
+            if let NodeRef::Node(i) = r {
+                needed[*i] = true;
+            }
+        }
+        // Inputs come before their readers in topological order: one pass from the back marks
+        // every input of a needed node before that input is visited.
+        for i in (0..self.nodes.len()).rev() {
+            if needed[i] {
+                for r in &self.nodes[i].inputs {
+                    if let NodeRef::Node(j) = r {
+                        needed[*j] = true;
+                    }
+                }
+            }
+        }
+        needed
+    }
+
+    /// Evaluates the nodes marked in `needed` (from [`FeatureGraph::needed_by`]) on a `T × d`
+    /// batch of states, in topological order; a node left out holds an empty `0 × 0` matrix.
+    /// Each evaluated node gives the same bits as [`FeatureGraph::evaluate`] gives it (a map
+    /// reads only its inputs).
+    pub fn evaluate_needed(&self, states: &DMatrix<f64>, needed: &[bool]) -> Result<FeatureSet> {
         let mut set = FeatureSet {
             state: states.clone(),
             nodes: Vec::with_capacity(self.nodes.len()),
         };
-        for node in &self.nodes {
+        for (i, node) in self.nodes.iter().enumerate() {
+            if !needed.get(i).copied().unwrap_or(true) {
+                set.nodes.push(DMatrix::zeros(0, 0));
+                continue;
+            }
             let out = if node.inputs.len() == 1 {
                 node.map.transform(set.get(node.inputs[0]))?
             } else {

@@ -52,6 +52,8 @@ pub struct OptionModel {
     em: EmSpec,
     plugins: Vec<std::path::PathBuf>,
     fitted: Option<Value>,
+    /// The feature nodes the components read, with their inputs ([`FeatureGraph::needed_by`]).
+    component_nodes: Vec<bool>,
 }
 
 fn node_of(spec: &Value, place: &str) -> Result<String> {
@@ -259,7 +261,12 @@ impl OptionModel {
                 component: c,
             });
         }
+        let mut read: Vec<NodeRef> = vec![activation.node];
+        read.extend(terminations.iter().map(|b| b.node));
+        read.extend(sub_policies.iter().map(|b| b.node));
+        let component_nodes = graph.needed_by(&read);
         Ok(OptionModel {
+            component_nodes,
             observation_space: obs,
             action_space: act,
             options: k,
@@ -486,6 +493,28 @@ impl OptionModel {
 
     /// Evaluates the feature graph on a batch of states.
     pub fn features(&self, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.check_state_width(states)?;
+        self.graph.evaluate(states)
+    }
+
+    /// Evaluates the nodes the components read (and their inputs) on a batch of states: what
+    /// the policy, the E-step and the M-step read. The other nodes (a weighter's value features,
+    /// say) hold empty matrices; every evaluated node has the bits [`OptionModel::features`]
+    /// gives it.
+    pub fn component_features(&self, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.check_state_width(states)?;
+        self.graph.evaluate_needed(states, &self.component_nodes)
+    }
+
+    /// Evaluates `node` (and its inputs) on a batch of states; the other nodes hold empty
+    /// matrices, and `node` has the bits [`OptionModel::features`] gives it.
+    pub fn node_features_of(&self, node: NodeRef, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.check_state_width(states)?;
+        self.graph
+            .evaluate_needed(states, &self.graph.needed_by(&[node]))
+    }
+
+    fn check_state_width(&self, states: &DMatrix<f64>) -> Result<()> {
         if states.ncols() != self.observation_space.dim() {
             return Err(Error::input(
                 "model features",
@@ -497,7 +526,7 @@ impl OptionModel {
                 ),
             ));
         }
-        self.graph.evaluate(states)
+        Ok(())
     }
 
     /// The component tables of a batch of steps (`docs/algorithms.md#component-tables`). The

@@ -42,7 +42,8 @@ impl OptionModel {
         rng: &mut dyn Rng,
     ) -> Result<Decision> {
         let states = DMatrix::from_row_slice(1, state.len(), state);
-        let features = self.features(&states)?;
+        // Only the nodes the components read (a weighter's value features are not needed here).
+        let features = self.component_features(&states)?;
         let terminated = match previous {
             None => true,
             Some(o) if o >= self.options() => {

@@ -1,4 +1,4 @@
-//! A data set prepared for a model: every feature node evaluated once on all trajectories stacked
+//! A data set prepared for a model: every feature node the components read evaluated once on all trajectories stacked
 //! one after the other. Features do not change during EM, so every iteration reuses them, and each
 //! component is called once per iteration on the whole batch (which keeps a plugin boundary cheap).
 
@@ -53,7 +53,8 @@ impl PreparedData {
         }
         starts.push(row);
         let actions = Actions::concat(data.trajectories().iter().map(|t| t.actions()))?;
-        let features = model.features(&states)?;
+        // The nodes the components read: nothing in EM reads the others.
+        let features = model.component_features(&states)?;
         Ok(PreparedData {
             features,
             actions,

@@ -30,7 +30,7 @@ impl ModelView for OptionModel {
         place: &str,
     ) -> Result<DMatrix<f64>> {
         let r = self.graph().resolve(node, place)?;
-        Ok(self.features(states)?.get(r).clone())
+        Ok(self.node_features_of(r, states)?.get(r).clone())
     }
 
     fn option_posteriors(&self, batch: &Dataset) -> Result<Vec<DMatrix<f64>>> {
