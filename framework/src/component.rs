@@ -244,6 +244,15 @@ pub trait Activation: Parametric + Send + Sync + Debug {
     /// log π(o | s_t) for every row: `T × K`, each row a log-distribution.
     fn log_probs(&self, phi: &DMatrix<f64>) -> Result<DMatrix<f64>>;
 
+    /// exp(log π(o | s_t)) for every row, step-major (`[t * K + o]`), when the activation can give
+    /// it faster than one exponential per entry of [`Activation::log_probs`] (a table of states
+    /// takes one per state and option); it must be those very bits, and fail where `log_probs`
+    /// fails. `None` (the default): the caller exponentiates `log_probs` itself.
+    fn exp_log_probs(&self, phi: &DMatrix<f64>) -> Result<Option<Vec<f64>>> {
+        let _ = phi;
+        Ok(None)
+    }
+
     /// Weighted soft-target fit (Eq. 15): maximise Σ_t w_t Σ_o target_t(o) log π(o|s_t). `targets`
     /// is `T × K` with rows on the simplex.
     fn fit(

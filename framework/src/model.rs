@@ -543,7 +543,7 @@ impl OptionModel {
             ));
         }
         let mut log_lik = vec![0.0; t_len * k];
-        let mut activation = vec![0.0; t_len * k];
+        let mut activation = Vec::new();
         let mut termination = vec![0.0; t_len * k];
         for (o, b) in self.sub_policies.iter().enumerate() {
             let l = b.component.log_prob(features.get(b.node), actions)?;
@@ -557,23 +557,35 @@ impl OptionModel {
                 log_lik[t * k + o] = l[t];
             }
         }
-        let la = self
-            .activation
-            .component
-            .log_probs(features.get(self.activation.node))?;
-        if la.nrows() != t_len || la.ncols() != k {
-            return Err(Error::input(
-                format!("activation ({})", self.activation.component.kind()),
-                format!(
-                    "log_probs gave a {}×{} table, expected {t_len}×{k}",
-                    la.nrows(),
-                    la.ncols()
-                ),
-            ));
-        }
-        for t in 0..t_len {
-            for o in 0..k {
-                activation[t * k + o] = la[(t, o)].exp();
+        let phi_a = features.get(self.activation.node);
+        if let Some(p) = self.activation.component.exp_log_probs(phi_a)? {
+            if p.len() != t_len * k {
+                return Err(Error::input(
+                    format!("activation ({})", self.activation.component.kind()),
+                    format!(
+                        "exp_log_probs gave {} values, expected {t_len}×{k}",
+                        p.len()
+                    ),
+                ));
+            }
+            activation = p;
+        } else {
+            let la = self.activation.component.log_probs(phi_a)?;
+            if la.nrows() != t_len || la.ncols() != k {
+                return Err(Error::input(
+                    format!("activation ({})", self.activation.component.kind()),
+                    format!(
+                        "log_probs gave a {}×{} table, expected {t_len}×{k}",
+                        la.nrows(),
+                        la.ncols()
+                    ),
+                ));
+            }
+            activation.resize(t_len * k, 0.0);
+            for t in 0..t_len {
+                for o in 0..k {
+                    activation[t * k + o] = la[(t, o)].exp();
+                }
             }
         }
         for (o, b) in self.terminations.iter().enumerate() {

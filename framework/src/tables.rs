@@ -112,6 +112,19 @@ impl OptionTables {
 
     fn check(&self) -> Result<(), InferenceError> {
         let k = self.options;
+        // One branch-free pass per table decides; only on failure is the first bad entry searched
+        // for, with the same tests in their plain form (`docs/algorithms.md#component-tables`).
+        // NaN fails every comparison, so it fails both forms of each test.
+        let lik_ok = self
+            .log_lik
+            .iter()
+            .fold(true, |ok, &v| ok & (v < f64::INFINITY));
+        let prob_ok = |ok: bool, v: &f64| ok & (0.0..=1.0).contains(v);
+        let act_ok = self.activation.iter().fold(true, prob_ok);
+        let term_ok = self.termination.iter().skip(k).fold(true, prob_ok);
+        if lik_ok && act_ok && term_ok {
+            return Ok(());
+        }
         let bad = |i: usize, table: &'static str, value: f64, expected: &'static str| {
             InferenceError::BadTable {
                 trajectory: 0,

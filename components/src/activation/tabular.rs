@@ -12,7 +12,7 @@ use rand::Rng;
 
 use crate::kind_settings::CheckAs;
 use crate::table::StateTable;
-use crate::util::discrete_input;
+use crate::util::{discrete_input, ln};
 
 const PLACE: &str = "tabular activation";
 
@@ -91,6 +91,30 @@ impl Activation for TabularActivation {
         Ok(DMatrix::from_fn(rows, k, |t, o| {
             ln.get(states[t] as usize, o)
         }))
+    }
+
+    /// One exponential per state and option of the logarithms [`Activation::log_probs`] looks
+    /// up (the same bits), gathered per row; for a batch of fewer rows than states, `None`.
+    fn exp_log_probs(&self, phi: &DMatrix<f64>) -> Result<Option<Vec<f64>>> {
+        self.table.check_states(PLACE, phi)?;
+        let k = self.options();
+        let rows = phi.nrows();
+        if rows < self.table.probs().len() {
+            return Ok(None);
+        }
+        let table: Vec<f64> = self
+            .table
+            .probs()
+            .iter()
+            .flatten()
+            .map(|p| ln(*p).exp())
+            .collect();
+        let mut out = Vec::with_capacity(rows * k);
+        for &s in phi.as_slice() {
+            let s = s as usize;
+            out.extend_from_slice(&table[s * k..(s + 1) * k]);
+        }
+        Ok(Some(out))
     }
 
     fn fit(
