@@ -116,6 +116,25 @@ struct HiExponents {
     s: f64,
 }
 
+/// nalgebra multiplies matrices whose every side exceeds this with `matrixmultiply`'s GEMM
+/// (below, with its own loops).
+const GEMM_MIN_SIDE: usize = 6;
+
+/// XᵀX of an `N × m` matrix, the same bits as `x.transpose() * x`. When nalgebra hands the product
+/// to `matrixmultiply`'s GEMM (every side at least [`GEMM_MIN_SIDE`]), Xᵀ is passed as a strided
+/// view of X's storage instead of a copy: GEMM packs the same numbers from either layout, so the
+/// arithmetic, and every bit of the result, is the same. Smaller products take the copy.
+fn transposed_product(x: &DMatrix<f64>) -> DMatrix<f64> {
+    let (n, m) = x.shape();
+    if n >= GEMM_MIN_SIDE && m >= GEMM_MIN_SIDE {
+        // Element (i, p) of Xᵀ is element (p, i) of the column-major X, at i · n + p.
+        let xt = nalgebra::DMatrixView::from_slice_with_strides(x.as_slice(), m, n, n, 1);
+        xt * x
+    } else {
+        x.transpose() * x
+    }
+}
+
 impl HiRepsProblem<'_> {
     fn check(&self) -> Result<(), DualError> {
         check_samples(self.rewards, self.dphi)?;
@@ -453,7 +472,7 @@ impl HiRepsProblem<'_> {
                     *x *= r;
                 }
             }
-            let second = scaled.transpose() * &scaled;
+            let second = transposed_product(&scaled);
             for a in 0..m_f {
                 for b in 0..m_f {
                     h[(off + a, off + b)] = second[(a, b)] - ephi[a] * ephi[b];
@@ -634,5 +653,32 @@ impl HiRepsProblem<'_> {
             binding: true,
             ..sol
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The strided-view product is the copy's product bit for bit, on both sides of the GEMM
+    /// threshold and at the size of the pendulum's value features.
+    #[test]
+    fn transposed_product_has_the_bits_of_the_copy() {
+        for (n, m) in [(3, 2), (7, 5), (6, 6), (40, 9), (3000, 64)] {
+            // Deterministic, irregular entries of mixed sign and scale.
+            let x = DMatrix::from_fn(n, m, |i, j| {
+                let t = (i * 31 + j * 17) as f64;
+                (t * 0.37).sin() * (1.0 + (t * 0.011).cos() * 1e3)
+            });
+            let a = transposed_product(&x);
+            let b = x.transpose() * &x;
+            assert_eq!(a.shape(), (m, m));
+            assert!(
+                a.iter()
+                    .zip(b.iter())
+                    .all(|(u, v)| u.to_bits() == v.to_bits()),
+                "{n} × {m}: the products differ"
+            );
+        }
     }
 }
