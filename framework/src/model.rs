@@ -542,9 +542,10 @@ impl OptionModel {
                 format!("{} actions for {t_len} states", actions.len()),
             ));
         }
-        let mut log_lik = vec![0.0; t_len * k];
         let mut activation = Vec::new();
-        let mut termination = vec![0.0; t_len * k];
+        // Each component's column, then the step-major table in one pass (no zero-filled table
+        // written column by column).
+        let mut columns = Vec::with_capacity(k);
         for (o, b) in self.sub_policies.iter().enumerate() {
             let l = b.component.log_prob(features.get(b.node), actions)?;
             if l.len() != t_len {
@@ -553,10 +554,9 @@ impl OptionModel {
                     format!("log_prob gave {} values for {t_len} rows", l.len()),
                 ));
             }
-            for t in 0..t_len {
-                log_lik[t * k + o] = l[t];
-            }
+            columns.push(l);
         }
+        let log_lik = step_major(&columns, t_len);
         let phi_a = features.get(self.activation.node);
         if let Some(p) = self.activation.component.exp_log_probs(phi_a)? {
             if p.len() != t_len * k {
@@ -588,6 +588,7 @@ impl OptionModel {
                 }
             }
         }
+        columns.clear();
         for (o, b) in self.terminations.iter().enumerate() {
             let p = b.component.prob_terminate(features.get(b.node))?;
             if p.len() != t_len {
@@ -596,10 +597,9 @@ impl OptionModel {
                     format!("prob_terminate gave {} values for {t_len} rows", p.len()),
                 ));
             }
-            for t in 0..t_len {
-                termination[t * k + o] = p[t];
-            }
+            columns.push(p);
         }
+        let termination = step_major(&columns, t_len);
         Ok(OptionTables::new(
             t_len,
             k,
@@ -608,4 +608,13 @@ impl OptionModel {
             termination,
         )?)
     }
+}
+
+/// The step-major table `[t * K + o]` of K columns of `t_len` values each.
+fn step_major(columns: &[nalgebra::DVector<f64>], t_len: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(t_len * columns.len());
+    for t in 0..t_len {
+        out.extend(columns.iter().map(|c| c[t]));
+    }
+    out
 }

@@ -284,6 +284,14 @@ pub fn m_step(
     // Terminations.
     let mut term_reports = Vec::with_capacity(k);
     let mut targets = vec![0.0; n];
+    // The first rows of the trajectories, marked once (not searched for per row and option).
+    let mut is_start = vec![false; n];
+    for i in 0..data.trajectories() {
+        let (start, _) = data.span(i);
+        if start < n {
+            is_start[start] = true;
+        }
+    }
     for o in 0..k {
         if kept_options.contains(&o) {
             term_reports.push(FitReport::kept());
@@ -291,7 +299,7 @@ pub fn m_step(
         }
         let mut mass = 0.0;
         for row in 0..n {
-            if data.is_start(row) {
+            if is_start[row] {
                 values[row] = 0.0;
                 targets[row] = 0.5;
                 continue;
