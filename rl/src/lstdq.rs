@@ -268,25 +268,28 @@ pub fn lstdq_tabular_with(
         _ => vec![0.0; ns],
     };
     let update = |s: usize, v: &[f64]| -> f64 {
+        let (a, b) = (off_ptr[s], off_ptr[s + 1]);
         let mut acc = rhs[s];
-        for j in off_ptr[s]..off_ptr[s + 1] {
-            acc += off_val[j] * v[off_col[j]];
+        for (val, col) in off_val[a..b].iter().zip(&off_col[a..b]) {
+            acc += val * v[*col];
         }
         acc / diag[s]
     };
+    // The active states in order, listed once for the sweeps.
+    let active_states: Vec<usize> = (0..ns).filter(|&s| active[s]).collect();
     let mut method = None;
     if rho < 1.0 {
         for sweep in 1..=max_sweeps {
-            for s in (0..ns).filter(|&s| active[s]) {
+            for &s in &active_states {
                 v[s] = update(s, &v);
             }
-            for s in (0..ns).rev().filter(|&s| active[s]) {
+            for &s in active_states.iter().rev() {
                 v[s] = update(s, &v);
             }
             // A-posteriori bound: ‖V − V*‖∞ ≤ ‖D⁻¹ r‖∞ / (1 − ρ).
             let mut scaled = 0.0f64;
             let mut vmax = 0.0f64;
-            for s in (0..ns).filter(|&s| active[s]) {
+            for &s in &active_states {
                 scaled = scaled.max((update(s, &v) - v[s]).abs());
                 vmax = vmax.max(v[s].abs());
             }
