@@ -466,12 +466,13 @@ impl HiRepsProblem<'_> {
         if features {
             // Σ_i ŵ_i Δφ_i Δφ_iᵀ as one matrix product (the dominant cost: N m²).
             let sw: Vec<f64> = wi.iter().map(|w| w.sqrt()).collect();
-            let mut scaled = self.dphi.clone();
-            for mut col in scaled.column_iter_mut() {
-                for (x, r) in col.iter_mut().zip(&sw) {
-                    *x *= r;
-                }
+            // √ŵ_i Δφ_i, written in one pass (not a copy of Δφ scaled in place).
+            let (n_s, m_cols) = self.dphi.shape();
+            let mut scaled_data = Vec::with_capacity(n_s * m_cols);
+            for col in self.dphi.column_iter() {
+                scaled_data.extend(col.iter().zip(&sw).map(|(x, r)| x * r));
             }
+            let scaled = DMatrix::from_vec(n_s, m_cols, scaled_data);
             let second = transposed_product(&scaled);
             for a in 0..m_f {
                 for b in 0..m_f {
