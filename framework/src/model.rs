@@ -52,6 +52,8 @@ pub struct OptionModel {
     em: EmSpec,
     plugins: Vec<std::path::PathBuf>,
     fitted: Option<Value>,
+    /// The feature nodes the components read, with their inputs ([`FeatureGraph::needed_by`]).
+    component_nodes: Vec<bool>,
 }
 
 fn node_of(spec: &Value, place: &str) -> Result<String> {
@@ -259,7 +261,12 @@ impl OptionModel {
                 component: c,
             });
         }
+        let mut read: Vec<NodeRef> = vec![activation.node];
+        read.extend(terminations.iter().map(|b| b.node));
+        read.extend(sub_policies.iter().map(|b| b.node));
+        let component_nodes = graph.needed_by(&read);
         Ok(OptionModel {
+            component_nodes,
             observation_space: obs,
             action_space: act,
             options: k,
@@ -486,6 +493,28 @@ impl OptionModel {
 
     /// Evaluates the feature graph on a batch of states.
     pub fn features(&self, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.check_state_width(states)?;
+        self.graph.evaluate(states)
+    }
+
+    /// Evaluates the nodes the components read (and their inputs) on a batch of states: what
+    /// the policy, the E-step and the M-step read. The other nodes (a weighter's value features,
+    /// say) hold empty matrices; every evaluated node has the bits [`OptionModel::features`]
+    /// gives it.
+    pub fn component_features(&self, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.check_state_width(states)?;
+        self.graph.evaluate_needed(states, &self.component_nodes)
+    }
+
+    /// Evaluates `node` (and its inputs) on a batch of states; the other nodes hold empty
+    /// matrices, and `node` has the bits [`OptionModel::features`] gives it.
+    pub fn node_features_of(&self, node: NodeRef, states: &DMatrix<f64>) -> Result<FeatureSet> {
+        self.check_state_width(states)?;
+        self.graph
+            .evaluate_needed(states, &self.graph.needed_by(&[node]))
+    }
+
+    fn check_state_width(&self, states: &DMatrix<f64>) -> Result<()> {
         if states.ncols() != self.observation_space.dim() {
             return Err(Error::input(
                 "model features",
@@ -497,7 +526,7 @@ impl OptionModel {
                 ),
             ));
         }
-        self.graph.evaluate(states)
+        Ok(())
     }
 
     /// The component tables of a batch of steps (`docs/algorithms.md#component-tables`). The
@@ -513,9 +542,10 @@ impl OptionModel {
                 format!("{} actions for {t_len} states", actions.len()),
             ));
         }
-        let mut log_lik = vec![0.0; t_len * k];
-        let mut activation = vec![0.0; t_len * k];
-        let mut termination = vec![0.0; t_len * k];
+        let mut activation = Vec::new();
+        // Each component's column, then the step-major table in one pass (no zero-filled table
+        // written column by column).
+        let mut columns = Vec::with_capacity(k);
         for (o, b) in self.sub_policies.iter().enumerate() {
             let l = b.component.log_prob(features.get(b.node), actions)?;
             if l.len() != t_len {
@@ -524,29 +554,41 @@ impl OptionModel {
                     format!("log_prob gave {} values for {t_len} rows", l.len()),
                 ));
             }
+            columns.push(l);
+        }
+        let log_lik = step_major(&columns, t_len);
+        let phi_a = features.get(self.activation.node);
+        if let Some(p) = self.activation.component.exp_log_probs(phi_a)? {
+            if p.len() != t_len * k {
+                return Err(Error::input(
+                    format!("activation ({})", self.activation.component.kind()),
+                    format!(
+                        "exp_log_probs gave {} values, expected {t_len}×{k}",
+                        p.len()
+                    ),
+                ));
+            }
+            activation = p;
+        } else {
+            let la = self.activation.component.log_probs(phi_a)?;
+            if la.nrows() != t_len || la.ncols() != k {
+                return Err(Error::input(
+                    format!("activation ({})", self.activation.component.kind()),
+                    format!(
+                        "log_probs gave a {}×{} table, expected {t_len}×{k}",
+                        la.nrows(),
+                        la.ncols()
+                    ),
+                ));
+            }
+            activation.resize(t_len * k, 0.0);
             for t in 0..t_len {
-                log_lik[t * k + o] = l[t];
+                for o in 0..k {
+                    activation[t * k + o] = la[(t, o)].exp();
+                }
             }
         }
-        let la = self
-            .activation
-            .component
-            .log_probs(features.get(self.activation.node))?;
-        if la.nrows() != t_len || la.ncols() != k {
-            return Err(Error::input(
-                format!("activation ({})", self.activation.component.kind()),
-                format!(
-                    "log_probs gave a {}×{} table, expected {t_len}×{k}",
-                    la.nrows(),
-                    la.ncols()
-                ),
-            ));
-        }
-        for t in 0..t_len {
-            for o in 0..k {
-                activation[t * k + o] = la[(t, o)].exp();
-            }
-        }
+        columns.clear();
         for (o, b) in self.terminations.iter().enumerate() {
             let p = b.component.prob_terminate(features.get(b.node))?;
             if p.len() != t_len {
@@ -555,10 +597,9 @@ impl OptionModel {
                     format!("prob_terminate gave {} values for {t_len} rows", p.len()),
                 ));
             }
-            for t in 0..t_len {
-                termination[t * k + o] = p[t];
-            }
+            columns.push(p);
         }
+        let termination = step_major(&columns, t_len);
         Ok(OptionTables::new(
             t_len,
             k,
@@ -567,4 +608,13 @@ impl OptionModel {
             termination,
         )?)
     }
+}
+
+/// The step-major table `[t * K + o]` of K columns of `t_len` values each.
+fn step_major(columns: &[nalgebra::DVector<f64>], t_len: usize) -> Vec<f64> {
+    let mut out = Vec::with_capacity(t_len * columns.len());
+    for t in 0..t_len {
+        out.extend(columns.iter().map(|c| c[t]));
+    }
+    out
 }
