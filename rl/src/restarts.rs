@@ -111,8 +111,8 @@ fn score(progress: &RlProgress, window: usize) -> f64 {
 }
 
 /// Runs candidates 0..N for L₀ iterations each (`make(c)` builds candidate c; candidate 0 is the
-/// seed's own initialisation) and returns the one with the highest [`score`], ties to the lower
-/// index. The loop's settings are `settings` with L₀ iterations; an evaluation that only the
+/// seed's own initialisation) and returns the one with the highest score (its mean training
+/// return over its last `window` iterations), ties to the lower index. The loop's settings are `settings` with L₀ iterations; an evaluation that only the
 /// shortened run would make (its last iteration) is dropped from the reports, so that they are
 /// those of the full run. Candidates run one after another; each one's episodes run in
 /// parallel as in the loop. There is no pruning of options here: a shortened run would not prune
