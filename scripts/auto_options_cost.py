@@ -24,7 +24,8 @@ def main():
     ap.add_argument("--max", type=int, default=6)
     ap.add_argument("--reps", type=int, default=5)
     args = ap.parse_args()
-    spec = json.load(open(os.path.join(ROOT, "experiments", "pendulum-imitation-auto.json")))
+    with open(os.path.join(ROOT, "experiments", "pendulum-imitation-auto.json")) as f:
+        spec = json.load(f)
     model = spec["model"]
     variants = {
         f"fixed K = {args.max}": args.max,
@@ -41,7 +42,8 @@ def main():
         specs = {}
         for name, options in variants.items():
             path = os.path.join(tmp, f"{len(specs)}.json")
-            json.dump(dict(model, options=options), open(path, "w"))
+            with open(path, "w") as f:
+                json.dump(dict(model, options=options), f)
             specs[name] = path
         times = {name: [] for name in specs}
         for _ in range(args.reps):

@@ -17,6 +17,11 @@ import os
 import statistics
 
 
+def load(path):
+    with open(path) as f:
+        return json.load(f)
+
+
 def first_within(record, factor=1.25):
     optimal = record["optimal_steps"]
     for it in record["iterations"]:
@@ -32,7 +37,7 @@ def main():
     args = ap.parse_args()
     rows = []
     for variant in sorted(os.listdir(os.path.join(args.run, "jobs"))):
-        records = [json.load(open(p)) for p in sorted(glob.glob(os.path.join(args.run, "jobs", variant, "*.json")))]
+        records = [load(p) for p in sorted(glob.glob(os.path.join(args.run, "jobs", variant, "*.json")))]
         if not records:
             continue
         firsts = [first_within(r) for r in records]

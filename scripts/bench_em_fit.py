@@ -33,7 +33,8 @@ def run(binary, spec, data, out):
 
 def final_log_likelihood(out):
     """The final log-likelihood of the fit, from the saved model's `fitted` record."""
-    return json.load(open(out))["fitted"]["log_likelihood"]
+    with open(out) as f:
+        return json.load(f)["fitted"]["log_likelihood"]
 
 
 def main():
@@ -45,12 +46,14 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "target", "bench-em-fit"))
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
-    model = json.load(open(os.path.join(ROOT, "experiments", "pendulum-imitation.json")))["model"]
+    with open(os.path.join(ROOT, "experiments", "pendulum-imitation.json")) as f:
+        model = json.load(f)["model"]
     specs = {}
     for it in (0, a.iterations):
         spec = dict(model, em={"iterations": it, "tolerance": 0.0})
         specs[it] = os.path.join(a.out, f"spec_{it}.json")
-        json.dump(spec, open(specs[it], "w"))
+        with open(specs[it], "w") as f:
+            json.dump(spec, f)
     binaries = {"old": a.old, "new": a.new}
     results = {}
     for episodes in (5, 50):
@@ -59,10 +62,10 @@ def main():
                         "--out", data, "--force"], check=True, capture_output=True)
         times = {(b, it): [] for b in binaries for it in specs}
         for _ in range(a.reps):
-            for it in specs:
+            for it, spec_path in specs.items():
                 for b, exe in binaries.items():
                     out = os.path.join(a.out, f"model_{b}.json")
-                    times[(b, it)].append(run(exe, specs[it], data, out))
+                    times[(b, it)].append(run(exe, spec_path, data, out))
         for b, exe in binaries.items():
             per = (statistics.median(times[(b, a.iterations)]) - statistics.median(times[(b, 0)])) / a.iterations
             best = (min(times[(b, a.iterations)]) - min(times[(b, 0)])) / a.iterations

@@ -52,13 +52,15 @@ def main():
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
-    spec = merge(json.load(open(args.spec)), json.loads(args.patch))
+    with open(args.spec) as f:
+        spec = merge(json.load(f), json.loads(args.patch))
     spec.pop("quick", None)
     times = {"old": [], "new": []}
     summaries = {}
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "spec.json")
-        json.dump(spec, open(path, "w"))
+        with open(path, "w") as f:
+            json.dump(spec, f)
         for rep in range(args.reps):
             for name in ("old", "new"):
                 out = os.path.join(tmp, f"{name}-{rep}")
@@ -66,7 +68,8 @@ def main():
                 subprocess.run([getattr(args, name), "--threads", str(args.threads), "run", path, "--out", out],
                                check=True, capture_output=True)
                 times[name].append(time.perf_counter() - t0)
-                summaries[name] = json.load(open(os.path.join(out, "summary.json")))
+                with open(os.path.join(out, "summary.json")) as f:
+                    summaries[name] = json.load(f)
                 print(f"{name} rep {rep}: {times[name][-1]:.2f} s", flush=True)
     old, new = statistics.median(times["old"]), statistics.median(times["new"])
     a, b = dict(numbers(summaries["old"]["jobs"])), dict(numbers(summaries["new"]["jobs"]))

@@ -30,20 +30,27 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAIRS = [
     ("estep/K8/T100000", r"score_samples .*impl=scaling K=16 T=100000", "E-step, 8 options = 16-state HMM, T = 1e5", "time", 20),
     ("estep/K20/T100000", r"score_samples .*impl=scaling K=40 T=100000", "E-step, 20 options = 40-state HMM, T = 1e5", "time", 40),
-    ("estep/K8/T100000", r"score_samples .*impl=log K=16 T=100000", "E-step vs hmmlearn's default (log) implementation, 16 states", "time", None),
+    ("estep/K8/T100000", r"score_samples .*impl=log K=16 T=100000",
+     "E-step vs hmmlearn's default (log) implementation, 16 states", "time", None),
     ("lspi_fit/10000", r"mushroom LSPI\.fit N=10000 ", "LSPI fit, 10k transitions (100 states x 4 actions)", "time", 50),
     ("lspi_fit/50000", r"mushroom LSPI\.fit N=50000 ", "LSPI fit, 50k transitions", "time", None),
     ("lspi_fit/10000", r"reference: vectorised numpy tabular LSPI N=10000", "LSPI fit, 10k, vs vectorised numpy", "time", None),
-    ("grid_qlearning_steps", r"mushroom QLearning FiniteMDP grid10x10 p=0\.8", "tabular Q-learning env steps/s, 0.8-success grid", "rate", 500),
+    ("grid_qlearning_steps", r"mushroom QLearning FiniteMDP grid10x10 p=0\.8",
+     "tabular Q-learning env steps/s, 0.8-success grid", "rate", 500),
     ("grid_qlearning_steps", r"plain python/numpy Q-learning loop", "Q-learning steps/s vs a plain Python loop", "rate", None),
     ("reps_update/1000", r"mushroom REPS\._update N=1000 d=10 GaussianCholesky", "REPS update, 1000 samples, d = 10", "time", 10),
     ("pendulum_episodes", r"numpy vectorised batch", "pendulum episodes/s (10 kHz) vs numpy batched", "rate", None),
     ("pendulum_episodes", r"numpy scalar loop", "pendulum episodes/s vs numpy scalar loop", "rate", None),
-    ("em_iteration/pendulum/5", r"reference: numpy EM iteration pendulum episodes=5$", "EM iteration, pendulum imitation, 3 options, 5 x 100 steps, vs numpy", "time", 50),
-    ("em_iteration/pendulum/50", r"reference: numpy EM iteration pendulum episodes=50$", "EM iteration, pendulum imitation, 3 options, 50 x 100 steps, vs numpy", "time", 50),
-    ("softmax_fit/pendulum/5", r"sklearn LogisticRegression .* default tol pendulum activation episodes=5$", "weighted softmax (activation) fit, 500 samples, vs scikit-learn lbfgs", "time", 20),
-    ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* default tol pendulum activation episodes=50$", "weighted softmax (activation) fit, 5000 samples, vs scikit-learn lbfgs", "time", 20),
-    ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* tol=1e-10 pendulum activation episodes=50$", "weighted softmax fit, 5000 samples, vs scikit-learn lbfgs at tol 1e-10", "time", None),
+    ("em_iteration/pendulum/5", r"reference: numpy EM iteration pendulum episodes=5$",
+     "EM iteration, pendulum imitation, 3 options, 5 x 100 steps, vs numpy", "time", 50),
+    ("em_iteration/pendulum/50", r"reference: numpy EM iteration pendulum episodes=50$",
+     "EM iteration, pendulum imitation, 3 options, 50 x 100 steps, vs numpy", "time", 50),
+    ("softmax_fit/pendulum/5", r"sklearn LogisticRegression .* default tol pendulum activation episodes=5$",
+     "weighted softmax (activation) fit, 500 samples, vs scikit-learn lbfgs", "time", 20),
+    ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* default tol pendulum activation episodes=50$",
+     "weighted softmax (activation) fit, 5000 samples, vs scikit-learn lbfgs", "time", 20),
+    ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* tol=1e-10 pendulum activation episodes=50$",
+     "weighted softmax fit, 5000 samples, vs scikit-learn lbfgs at tol 1e-10", "time", None),
 ]
 
 
@@ -77,22 +84,22 @@ def run_peers(out, peers_dir):
 
 def load_optinf(out):
     figs = {}
-    for line in open(os.path.join(out, "optinf.jsonl")):
-        line = line.strip()
-        if line.startswith("JSON "):
-            line = line[5:]
-        if line.startswith("{"):
-            v = json.loads(line)
-            figs[v["name"]] = v
+    with open(os.path.join(out, "optinf.jsonl")) as f:
+        for line in f:
+            line = line.strip().removeprefix("JSON ")
+            if line.startswith("{"):
+                v = json.loads(line)
+                figs[v["name"]] = v
     return figs
 
 
 def load_peers(out):
     figs = []
     for log in sorted(glob.glob(os.path.join(out, "peers", "*", "*.log"))):
-        for line in open(log):
-            if line.startswith("JSON "):
-                figs.append(json.loads(line[5:]))
+        with open(log) as f:
+            for line in f:
+                if line.startswith("JSON "):
+                    figs.append(json.loads(line[5:]))
     return figs
 
 
@@ -118,20 +125,23 @@ def main():
         o = ours.get(mine)
         p = next((f for f in peers if re.search(pattern, f["name"])), None)
         if o is None or p is None:
-            rows.append(f"| {what} | {mine} | {'missing' if o is None else fmt(o, how)} | {'missing' if p is None else fmt(p, how)} | – | {target or ''} |")
+            rows.append(f"| {what} | {mine} | {'missing' if o is None else fmt(o, how)} "
+                        f"| {'missing' if p is None else fmt(p, how)} | – | {target or ''} |")
             continue
         ratio = p["median_s"] / o["median_s"] if how == "time" else o["per_s_median"] / p["per_s_median"]
         verdict = "" if target is None else (" ✓" if ratio >= target else " ✗")
         rows.append(f"| {what} | {mine} | {fmt(o, how)} | {fmt(p, how)} | {ratio:,.1f}×{verdict} | {target or ''} |")
     head = [
-        f"Measured {datetime.date.today()} on {platform.node()} ({os.cpu_count()} cores, {platform.processor() or platform.machine()}), "
-        f"optinf single-threaded, peers with BLAS on one thread; optinf {'--quick' if a.quick else 'full'} run.",
+        (f"Measured {datetime.date.today()} on {platform.node()} "
+         f"({os.cpu_count()} cores, {platform.processor() or platform.machine()}), "
+         f"optinf single-threaded, peers with BLAS on one thread; optinf {'--quick' if a.quick else 'full'} run."),
         "",
         "| figure | optinf figure | optinf | peer | speed-up | target |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
     table = "\n".join(head + rows) + "\n"
-    open(os.path.join(a.out, "table.md"), "w").write(table)
+    with open(os.path.join(a.out, "table.md"), "w") as f:
+        f.write(table)
     print(table)
 
 

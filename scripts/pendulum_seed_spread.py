@@ -79,7 +79,8 @@ def main():
     if args.json:
         print(json.dumps(rows, indent=1))
         return
-    print("| variant | seed | success | top share @10 / 20 / 40 / last | return @16-20 / 36-40 / last 5 | std by use (Nm) | restarts (scores, chosen) |")
+    print("| variant | seed | success | top share @10 / 20 / 40 / last | return @16-20 / 36-40 / last 5 | std by use (Nm) "
+          "| restarts (scores, chosen) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         sh = " / ".join(f"{v:.2f}" for v in r["share"].values())

@@ -178,7 +178,8 @@ def main():
         path = os.path.join(a.dir, f"pendulum_{episodes}.json")
         if not os.path.exists(path):
             continue
-        ex = json.load(open(path))
+        with open(path) as f:
+            ex = json.load(f)
         lengths = ex["lengths"]
         n, t_len = len(lengths), lengths[0]
         assert all(length == t_len for length in lengths), "the reference needs equal lengths"
@@ -187,7 +188,8 @@ def main():
         lin = np.array(ex["lin"])
         actions = np.array(ex["actions"])
 
-        def iteration():
+        # This pass's data bound as defaults (ruff B023); it is only called within this pass, so nothing changes.
+        def iteration(ex=ex, quad=quad, quad1=quad1, lin=lin, actions=actions, n=n, t_len=t_len):
             model = Model(ex)
             stay, switch, ll = e_step(model, quad, quad1, lin, actions, n, t_len)
             m_step(model, stay, switch, quad, quad1, lin, actions, n, t_len)

@@ -30,9 +30,8 @@ import sys
 import time
 import warnings
 
-import numpy as np
-
 import hmmlearn
+import numpy as np
 from hmmlearn.hmm import CategoricalHMM
 
 
@@ -69,9 +68,9 @@ def report(name, times, work):
     med = statistics.median(times)
     print(f"{name}: median {med * 1e3:.2f} ms (min {min(times) * 1e3:.2f}, "
           f"max {max(times) * 1e3:.2f}) over {len(times)} reps; {work / med:,.0f} steps/s")
-    print("JSON " + json.dumps(dict(name=name, median_s=med, min_s=min(times), max_s=max(times),
-                                    reps=len(times), work=work, unit="steps",
-                                    per_s_median=work / med)))
+    print("JSON " + json.dumps({"name": name, "median_s": med, "min_s": min(times), "max_s": max(times),
+                                "reps": len(times), "work": work, "unit": "steps",
+                                "per_s_median": work / med}))
     sys.stdout.flush()
 
 
@@ -86,7 +85,8 @@ def main():
     print(f"python {platform.python_version()} numpy {np.__version__} hmmlearn {hmmlearn.__version__}")
     warnings.filterwarnings("ignore")
     for path in files:
-        m = json.load(open(path))
+        with open(path) as f:
+            m = json.load(f)
         k, lengths = m["options"], m["lengths"]
         x = np.array(m["actions"], dtype=np.int64).reshape(-1, 1)
         steps, n, t_len = len(x), len(lengths), lengths[0]
@@ -100,7 +100,8 @@ def main():
             gap = np.abs(post[:lengths[0]] - first).max()
             if gap > 1e-9:
                 sys.exit(f"{path} impl={impl}: first posterior differs from optinf's by {gap:.2e}")
-            times = timed(lambda: hmm.score_samples(x, lengths), reps)
+            # This pass's model and data bound as defaults (ruff B023); the lambda is only timed within this pass.
+            times = timed(lambda hmm=hmm, x=x, lengths=lengths: hmm.score_samples(x, lengths), reps)
             report(f"hmmlearn score_samples(X, lengths) expanded option HMM impl={impl} "
                    f"K={k} ({2 * k} states) N={n}xT={t_len}", times, steps)
 

@@ -10,7 +10,8 @@ a constant column, so there is no separate intercept; C = 1/λ with optinf's λ 
 penalty differs in form (scikit-learn penalises all K classes' weights, optinf the K − 1 free ones
 against the reference class), and on these nearly separable data the penalty is a quarter of J, so
 the two optima differ: the script prints each objective at both solutions, so that each solver can be
-seen to reach the optimum of its own form (a solver that stopped early is lower in its own form). Two figures: scikit-learn's default tolerance (1e-4) and tol=1e-10.
+seen to reach the optimum of its own form (a solver that stopped early is lower in its own form).
+Two figures: scikit-learn's default tolerance (1e-4) and tol=1e-10.
 
 Usage: softmax_sklearn.py DIR [--reps 7]   Prints a human line and a `JSON {...}` line per figure.
 """
@@ -53,7 +54,8 @@ def main():
         path = os.path.join(a.dir, f"pendulum_{episodes}.json")
         if not os.path.exists(path):
             continue
-        ex = json.load(open(path))
+        with open(path) as f:
+            ex = json.load(f)
         fit = ex["activation_fit"]
         x = np.array(ex["quad"])
         y = np.array(fit["targets"])
@@ -69,7 +71,8 @@ def main():
         theta_optinf = np.array(fit["fitted"]).reshape(k - 1, x.shape[1])
         j_optinf = objective(theta_optinf, x, y, w, fit["l2"])
         for tol, label in ((1e-4, "default tol"), (1e-10, "tol=1e-10")):
-            def run():
+            # This pass's data and tolerance bound as defaults (ruff B023); run() is only called within this pass.
+            def run(fit=fit, tol=tol, xs=xs, labels=labels, sw=sw):
                 clf = LogisticRegression(C=1.0 / fit["l2"], solver="lbfgs", fit_intercept=False,
                                          tol=tol, max_iter=10_000)
                 with warnings.catch_warnings():
