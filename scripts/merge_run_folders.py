@@ -28,7 +28,7 @@ def variants(spec):
     names = [""]
     for sweep in spec.get("sweep") or []:
         labels = sweep.get("labels") or [
-            v if isinstance(v, str) else json.dumps(v) for v in sweep["values"]
+            v if isinstance(v, str) else json.dumps(v, separators=(",", ":")) for v in sweep["values"]
         ]
         names = [
             (n + "_" if n else "") + f"{sweep['name']}-{label}" for n in names for label in labels
