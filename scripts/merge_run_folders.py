@@ -49,6 +49,8 @@ def main():
     known = variants(spec)
     copies = {}
     for run in map(Path, args.runs):
+        if not (run / "spec.json").is_file():
+            sys.exit(f"{run}: not a run folder (it has no spec.json); give the --out folder of `optinf run`")
         sub = json.loads((run / "spec.json").read_text())
         if sub.get("name") != spec.get("name"):
             sys.exit(f"{run}: its spec is `{sub.get('name')}`, not `{spec.get('name')}`")
