@@ -59,9 +59,53 @@ pub fn exp_neg(x: f64) -> f64 {
     p * pow2(h) * pow2(k - h)
 }
 
+/// exp(x) for x ≤ 0 of every entry of `xs`, in place: [`exp_neg`] entry by entry, with the same
+/// bits, run four entries per AVX2 instruction where the CPU has AVX2 (the loop compiled for
+/// AVX2, without FMA, so every entry takes the same IEEE operations as the scalar path).
+pub fn exp_neg_in_place(xs: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked on the line above.
+        #[allow(unsafe_code)]
+        unsafe {
+            exp_neg_in_place_avx2(xs)
+        };
+        return;
+    }
+    exp_neg_in_place_portable(xs);
+}
+
+#[inline(always)]
+fn exp_neg_in_place_portable(xs: &mut [f64]) {
+    for x in xs.iter_mut() {
+        *x = exp_neg(*x);
+    }
+}
+
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn exp_neg_in_place_avx2(xs: &mut [f64]) {
+    exp_neg_in_place_portable(xs);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The slice version (AVX2 where the CPU has it) gives the bits of the scalar one, over the
+    /// whole range, the underflow and a length that is not a multiple of the vector width.
+    #[test]
+    fn the_slice_version_has_the_scalar_bits() {
+        let mut xs: Vec<f64> = (0..20_003).map(|i| -(i as f64) * 0.0373).collect();
+        xs.extend([0.0, -0.0, -1e-300, -745.5, -746.0, -1e10, f64::NEG_INFINITY]);
+        let want: Vec<u64> = xs.iter().map(|x| exp_neg(*x).to_bits()).collect();
+        exp_neg_in_place(&mut xs);
+        let got: Vec<u64> = xs.iter().map(|x| x.to_bits()).collect();
+        assert_eq!(got, want);
+    }
 
     #[test]
     fn matches_the_library_exp() {

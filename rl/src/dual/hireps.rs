@@ -16,7 +16,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::exp::exp_neg;
+use super::exp::{exp_neg, exp_neg_in_place};
+use super::gram::gram;
 use super::shared::{
     bellman_errors, check_samples, initial_eta, standardized, weighted_feature_sum,
 };
@@ -114,25 +115,6 @@ struct HiExponents {
     ell: DMatrix<f64>,
     m: f64,
     s: f64,
-}
-
-/// nalgebra multiplies matrices whose every side exceeds this with `matrixmultiply`'s GEMM
-/// (below, with its own loops).
-const GEMM_MIN_SIDE: usize = 6;
-
-/// XᵀX of an `N × m` matrix, the same bits as `x.transpose() * x`. When nalgebra hands the product
-/// to `matrixmultiply`'s GEMM (every side at least [`GEMM_MIN_SIDE`]), Xᵀ is passed as a strided
-/// view of X's storage instead of a copy: GEMM packs the same numbers from either layout, so the
-/// arithmetic, and every bit of the result, is the same. Smaller products take the copy.
-fn transposed_product(x: &DMatrix<f64>) -> DMatrix<f64> {
-    let (n, m) = x.shape();
-    if n >= GEMM_MIN_SIDE && m >= GEMM_MIN_SIDE {
-        // Element (i, p) of Xᵀ is element (p, i) of the column-major X, at i · n + p.
-        let xt = nalgebra::DMatrixView::from_slice_with_strides(x.as_slice(), m, n, n, 1);
-        xt * x
-    } else {
-        x.transpose() * x
-    }
 }
 
 impl HiRepsProblem<'_> {
@@ -356,15 +338,12 @@ impl HiRepsProblem<'_> {
             // Column o of the column-major N × K matrix.
             let lam_col = &self.log_resp.as_slice()[o * n_s..(o + 1) * n_s];
             for ((x, d), lam) in col_exp.iter_mut().zip(&delta).zip(lam_col) {
-                // A term of λ = −∞ is skipped below; its argument is replaced by 0 here so that
-                // no −∞ · 0 is formed.
-                let arg = if *lam == f64::NEG_INFINITY {
-                    0.0
-                } else {
-                    d / eta + power * lam - m
-                };
-                *x = exp_neg(arg);
+                // A term of λ = −∞ is skipped below; its argument is replaced by 0 here (a
+                // select, not a branch, so that the loop is vectorised).
+                let arg = d / eta + power * lam - m;
+                *x = if *lam == f64::NEG_INFINITY { 0.0 } else { arg };
             }
+            exp_neg_in_place(&mut col_exp);
             for i in 0..n_s {
                 let lam = lam_col[i];
                 if lam == f64::NEG_INFINITY {
@@ -466,14 +445,20 @@ impl HiRepsProblem<'_> {
         if features {
             // Σ_i ŵ_i Δφ_i Δφ_iᵀ as one matrix product (the dominant cost: N m²).
             let sw: Vec<f64> = wi.iter().map(|w| w.sqrt()).collect();
-            // √ŵ_i Δφ_i, written in one pass (not a copy of Δφ scaled in place).
+            // √ŵ_i Δφ_i, written in one pass over the column-major storage, column by column
+            // (slices, so that the loop is vectorised; nalgebra's element iterator is not).
             let (n_s, m_cols) = self.dphi.shape();
-            let mut scaled_data = Vec::with_capacity(n_s * m_cols);
-            for col in self.dphi.column_iter() {
-                scaled_data.extend(col.iter().zip(&sw).map(|(x, r)| x * r));
+            let mut scaled_data = vec![0.0; n_s * m_cols];
+            for (out, col) in scaled_data
+                .chunks_exact_mut(n_s)
+                .zip(self.dphi.as_slice().chunks_exact(n_s))
+            {
+                for ((o, x), r) in out.iter_mut().zip(col).zip(&sw) {
+                    *o = x * r;
+                }
             }
             let scaled = DMatrix::from_vec(n_s, m_cols, scaled_data);
-            let second = transposed_product(&scaled);
+            let second = gram(&scaled);
             for a in 0..m_f {
                 for b in 0..m_f {
                     h[(off + a, off + b)] = second[(a, b)] - ephi[a] * ephi[b];
@@ -654,32 +639,5 @@ impl HiRepsProblem<'_> {
             binding: true,
             ..sol
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The strided-view product is the copy's product bit for bit, on both sides of the GEMM
-    /// threshold and at the size of the pendulum's value features.
-    #[test]
-    fn transposed_product_has_the_bits_of_the_copy() {
-        for (n, m) in [(3, 2), (7, 5), (6, 6), (40, 9), (3000, 64)] {
-            // Deterministic, irregular entries of mixed sign and scale.
-            let x = DMatrix::from_fn(n, m, |i, j| {
-                let t = (i * 31 + j * 17) as f64;
-                (t * 0.37).sin() * (1.0 + (t * 0.011).cos() * 1e3)
-            });
-            let a = transposed_product(&x);
-            let b = x.transpose() * &x;
-            assert_eq!(a.shape(), (m, m));
-            assert!(
-                a.iter()
-                    .zip(b.iter())
-                    .all(|(u, v)| u.to_bits() == v.to_bits()),
-                "{n} × {m}: the products differ"
-            );
-        }
     }
 }

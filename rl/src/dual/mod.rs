@@ -12,6 +12,7 @@
 //! | [`shared`] | what both use: the standardised returns, η₀, the Bellman errors, the feature scaling |
 //! | [`error`] | [`DualError`], what was wrong with a problem's arrays |
 //! | [`exp`] | the vectorisable exp(x) for x ≤ 0 of the log-sum-exp terms |
+//! | [`gram`] | the Hessian's Gram matrix XᵀX as a symmetric rank-k update of GEMM blocks |
 //! | [`trust_region`] | the KL bound kept when the HiREPS solver fails: η minimised alone |
 //!
 //! Solving (`docs/algorithms.md#dual-solvers`): on the standardised returns (r_i − r̄)/σ,
@@ -32,6 +33,7 @@
 
 pub mod error;
 pub mod exp;
+pub mod gram;
 pub mod hireps;
 pub mod reps;
 pub mod shared;
