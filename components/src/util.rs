@@ -45,7 +45,9 @@ pub fn discrete_input(ctx: &ComponentContext, what: &str) -> Result<usize> {
 /// The state index of every row of a one-column batch of `Discrete(n)` states.
 pub fn state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<Vec<usize>> {
     check_state_indices(place, phi, n)?;
-    Ok(phi.iter().map(|v| *v as usize).collect())
+    // The storage as a slice (one column: the rows in order), whose iterator is vectorised;
+    // nalgebra's element iterator is not.
+    Ok(phi.as_slice().iter().map(|v| *v as usize).collect())
 }
 
 /// Checks that a batch is one column of `Discrete(n)` state indices (integers in 0..n), so that
@@ -68,7 +70,7 @@ pub fn check_state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<
     // integer; NaN fails `v >= 0.0` and +∞ fails `v < n`. Only on failure is the offending row
     // searched for, with the same test in its plain form.
     let bound = n as f64;
-    let ok = phi.iter().fold(true, |ok, &v| {
+    let ok = phi.as_slice().iter().fold(true, |ok, &v| {
         ok & (v >= 0.0 && v < bound && (v as usize) as f64 == v)
     });
     if ok {

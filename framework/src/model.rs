@@ -455,6 +455,23 @@ impl OptionModel {
         self.sub_policies[o].component.as_mut()
     }
 
+    /// Every component at once, mutably, for fits that run side by side (the M-step): the
+    /// activation, the terminations and the sub-policies (in option order), each with its node.
+    #[allow(clippy::type_complexity)]
+    pub fn components_mut(
+        &mut self,
+    ) -> (
+        &mut Bound<Box<dyn Activation>>,
+        &mut [Bound<Box<dyn Termination>>],
+        &mut [Bound<Box<dyn SubPolicy>>],
+    ) {
+        (
+            &mut self.activation,
+            &mut self.terminations,
+            &mut self.sub_policies,
+        )
+    }
+
     /// Every component's parameters ([`crate::component::Parametric::parameters`]): activation,
     /// then each option's termination and sub-policy.
     pub fn snapshot(&self) -> ModelParameters {
@@ -610,11 +627,28 @@ impl OptionModel {
     }
 }
 
-/// The step-major table `[t * K + o]` of K columns of `t_len` values each.
+/// Rows per tile of [`step_major`]: a tile of the table (K · 64 values) stays in the L1 cache
+/// while each column's 64 values are written into it.
+const STEP_MAJOR_TILE: usize = 64;
+
+/// The step-major table `[t * K + o]` of K columns of `t_len` values each, tile by tile of
+/// [`STEP_MAJOR_TILE`] rows: each column's part of the tile is read in order and written with
+/// stride K (a copy; the values are not changed).
 fn step_major(columns: &[nalgebra::DVector<f64>], t_len: usize) -> Vec<f64> {
-    let mut out = Vec::with_capacity(t_len * columns.len());
-    for t in 0..t_len {
-        out.extend(columns.iter().map(|c| c[t]));
+    let k = columns.len();
+    let mut out = vec![0.0; t_len * k];
+    if k == 0 {
+        return out;
+    }
+    for (tile, chunk) in out.chunks_mut(STEP_MAJOR_TILE * k).enumerate() {
+        let t0 = tile * STEP_MAJOR_TILE;
+        let rows = chunk.len() / k;
+        for (o, c) in columns.iter().enumerate() {
+            let src = &c.as_slice()[t0..t0 + rows];
+            for (dst, v) in chunk[o..].iter_mut().step_by(k).zip(src) {
+                *dst = *v;
+            }
+        }
     }
     out
 }

@@ -404,15 +404,19 @@ impl Weighter for FailsOnCall {
     }
 }
 
-/// A categorical sub-policy whose `fit` fails on its third call (the counter is shared by the
-/// options, so the third fit is option 0's in the second RL iteration: one EM iteration fits
-/// options 0 and 1 once each).
+/// A categorical sub-policy whose `fit` fails on its own second call, that is in the second RL
+/// iteration (one EM iteration fits each option once), and counts every call in a counter shared
+/// by the options.
 #[derive(Debug)]
-struct FailsOnThirdFit(CategoricalSubPolicy, std::sync::Arc<AtomicUsize>);
+struct FailsOnSecondFit(
+    CategoricalSubPolicy,
+    AtomicUsize,
+    std::sync::Arc<AtomicUsize>,
+);
 
-impl Parametric for FailsOnThirdFit {
+impl Parametric for FailsOnSecondFit {
     fn kind(&self) -> &str {
-        "fails_on_third_fit"
+        "fails_on_second_fit"
     }
     fn to_spec(&self) -> Value {
         self.0.to_spec()
@@ -425,7 +429,7 @@ impl Parametric for FailsOnThirdFit {
     }
 }
 
-impl SubPolicy for FailsOnThirdFit {
+impl SubPolicy for FailsOnSecondFit {
     fn input_dim(&self) -> usize {
         self.0.input_dim()
     }
@@ -444,7 +448,8 @@ impl SubPolicy for FailsOnThirdFit {
         actions: &Actions,
         weights: SampleWeights<'_>,
     ) -> Result<FitReport> {
-        if self.1.fetch_add(1, Ordering::SeqCst) == 2 {
+        self.2.fetch_add(1, Ordering::SeqCst);
+        if self.1.fetch_add(1, Ordering::SeqCst) == 1 {
             return Err(optinf_framework::Error::input("the fit", "planted failure"));
         }
         self.0.fit(phi, actions, weights)
@@ -483,14 +488,15 @@ fn a_failure_in_the_m_step_names_the_rl_iteration_and_the_option() {
     let shared = fits.clone();
     reg.registrar(Origin::built_in("rl_loop test"))
         .sub_policy(
-            "fails_on_third_fit",
-            "fit fails on its third call",
+            "fails_on_second_fit",
+            "fit fails on its second call",
             move |_: &Params<'_>, c: &ComponentContext| {
                 let Space::Discrete { n } = c.action_space else {
                     unreachable!("the grid's actions are discrete")
                 };
-                Ok(Box::new(FailsOnThirdFit(
+                Ok(Box::new(FailsOnSecondFit(
                     CategoricalSubPolicy::uniform(n, c.input_space.dim(), 0.01),
+                    AtomicUsize::new(0),
                     shared.clone(),
                 )) as Box<dyn SubPolicy>)
             },
@@ -498,14 +504,17 @@ fn a_failure_in_the_m_step_names_the_rl_iteration_and_the_option() {
         .unwrap();
     let e = run_with(
         &reg,
-        "fails_on_third_fit",
+        "fails_on_second_fit",
         &mut RewardToGo { beta: 5.0 },
         1,
         5,
     )
     .unwrap_err()
     .to_string();
-    assert_eq!(fits.load(Ordering::SeqCst), 3);
+    // Iteration 1 fits both options' sub-policies (calls 1 and 2); in iteration 2 both fits fail
+    // (calls 3 and 4; the M-step runs its fits side by side, and nothing runs after the failed
+    // M-step). The error is the first in option order, whichever fit failed first.
+    assert_eq!(fits.load(Ordering::SeqCst), 4);
     assert!(
         e.contains("RL iteration 2")
             && e.contains("M-step of option 0, sub_policy[0]")

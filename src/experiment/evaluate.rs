@@ -3,10 +3,11 @@
 
 use optinf_framework::OptionModel;
 use optinf_framework::data::Trajectory;
-use optinf_framework::env::Environment;
 use optinf_framework::error::Result;
 use optinf_framework::policy::ActionMode;
 use optinf_framework::rng::seeded;
+use optinf_rl::rl_loop::EnvFactory;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::spec::Success;
@@ -15,6 +16,9 @@ use super::spec::Success;
 pub const EVALUATION_BASE: u64 = 2 << 32;
 /// Stream base of mean-action evaluation rollouts.
 pub const MEAN_EVALUATION_BASE: u64 = 3 << 32;
+
+/// Evaluation rollouts run side by side in blocks of this many.
+const EVALUATION_BLOCK: usize = 64;
 
 /// Whether one episode succeeded.
 pub fn succeeded(success: &Success, trajectory: &Trajectory) -> bool {
@@ -65,7 +69,7 @@ pub struct Evaluation {
 /// evaluation and the first `keep` stochastic rollouts.
 pub fn evaluate(
     model: &OptionModel,
-    env: &mut dyn Environment,
+    make_env: &EnvFactory<'_>,
     n: usize,
     success: Option<&Success>,
     seed: u64,
@@ -77,32 +81,51 @@ pub fn evaluate(
     let (mut reward_per_step, mut total_return) = (0.0, 0.0);
     let (mut steps, mut activations, mut ended) = (0usize, 0usize, 0usize);
     let mut kept = Vec::new();
-    for i in 0..n {
-        // A stop request ends the evaluation between rollouts (the job is then re-run on resume).
-        optinf_framework::interrupt::check(|| format!("evaluation rollout {i} of {n}"))?;
-        let mut rng = seeded(seed, EVALUATION_BASE + i as u64);
-        let t = model.rollout(env, ActionMode::Sample, None, &mut rng)?;
-        if let Some(s) = success {
-            wins += usize::from(succeeded(s, &t));
-        }
-        reward_per_step += t.total_reward() / t.len() as f64;
-        total_return += t.total_reward();
-        if let Some(l) = t.latent() {
-            for o in &l.options {
-                usage[*o] += 1.0;
+    // Rollout i depends on its own streams alone (and a fresh environment, reset from them, as in
+    // the RL loop's episodes), so the rollouts of a block run side by side on the thread pool;
+    // their statistics are then summed in rollout order, which keeps every bit independent of the
+    // number of threads. Blocks bound the rollouts held in memory at once.
+    for block in (0..n).step_by(EVALUATION_BLOCK) {
+        let outcomes: Vec<Result<(Trajectory, bool)>> = (block..(block + EVALUATION_BLOCK).min(n))
+            .into_par_iter()
+            .map(|i| {
+                // A stop request ends the evaluation between rollouts (the job is then re-run on
+                // resume).
+                optinf_framework::interrupt::check(|| format!("evaluation rollout {i} of {n}"))?;
+                let mut env = make_env()?;
+                let mut rng = seeded(seed, EVALUATION_BASE + i as u64);
+                let t = model.rollout(env.as_mut(), ActionMode::Sample, None, &mut rng)?;
+                let win_mean = match success {
+                    Some(s) => {
+                        let mut rng = seeded(seed, MEAN_EVALUATION_BASE + i as u64);
+                        let t = model.rollout(env.as_mut(), ActionMode::Mean, None, &mut rng)?;
+                        succeeded(s, &t)
+                    }
+                    None => false,
+                };
+                Ok((t, win_mean))
+            })
+            .collect();
+        for outcome in outcomes {
+            let (t, win_mean) = outcome?;
+            if let Some(s) = success {
+                wins += usize::from(succeeded(s, &t));
             }
-            // A termination that re-selects the same option does not end its activation.
-            activations += 1 + l.options.windows(2).filter(|w| w[0] != w[1]).count();
-        }
-        steps += t.len();
-        ended += usize::from(t.terminated());
-        if kept.len() < keep {
-            kept.push(t);
-        }
-        if success.is_some() {
-            let mut rng = seeded(seed, MEAN_EVALUATION_BASE + i as u64);
-            let t = model.rollout(env, ActionMode::Mean, None, &mut rng)?;
-            wins_mean += usize::from(success.is_some_and(|s| succeeded(s, &t)));
+            wins_mean += usize::from(win_mean);
+            reward_per_step += t.total_reward() / t.len() as f64;
+            total_return += t.total_reward();
+            if let Some(l) = t.latent() {
+                for o in &l.options {
+                    usage[*o] += 1.0;
+                }
+                // A termination that re-selects the same option does not end its activation.
+                activations += 1 + l.options.windows(2).filter(|w| w[0] != w[1]).count();
+            }
+            steps += t.len();
+            ended += usize::from(t.terminated());
+            if kept.len() < keep {
+                kept.push(t);
+            }
         }
     }
     let nf = n.max(1) as f64;

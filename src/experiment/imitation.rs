@@ -217,7 +217,7 @@ pub fn run_job(
     model.set_fitted(summary);
     let (evaluation, rollouts) = evaluate(
         &model,
-        env.as_mut(),
+        &|| build_environment(registry, &spec.environment),
         spec.evaluation.rollouts,
         spec.evaluation.success.as_ref(),
         seed,

@@ -156,6 +156,14 @@ pub fn pruning_of<'a>(
     }))
 }
 
+/// How often a running RL job writes its checkpoint: after its first iteration, then after the
+/// first iteration that ends at least this long after the last write, and after the iteration at
+/// which a stop was asked for. A checkpoint holds every report and the batch's episodes, so
+/// writing one after every iteration cost a tenth of the grid worlds' run time; a job killed
+/// without warning loses at most this much work, and resuming it gives the same results, since
+/// it replays the iterations after the checkpoint from the same seeds.
+pub const CHECKPOINT_INTERVAL: std::time::Duration = std::time::Duration::from_secs(5);
+
 /// Why `rl.restarts` and `"options": {"auto": ...}` are refused together: the candidates'
 /// shortened runs would not prune at their last iteration as the full run does.
 pub const RESTARTS_WITH_PRUNING: &str = "restarts of the initialisation and pruning (`\"options\": {\"auto\": ...}`) cannot be combined yet: remove one of them";
@@ -191,7 +199,7 @@ pub fn run_job_checkpointed(
         )
     })?;
     let make_env = || build_environment(registry, &spec.environment);
-    let mut env = make_env()?;
+    let env = make_env()?;
     let model_spec: ModelSpec = OptionModel::spec_from_value(spec.model.clone(), "model")?;
     // Candidate c of the restarts of the initialisation; candidate 0 is the seed's own.
     let mut candidate = |c: usize| -> Result<Candidate> {
@@ -269,11 +277,17 @@ pub fn run_job_checkpointed(
     let (obs, act) = (env.observation_space(), env.action_space());
     // Each iteration's episodes are written to JSON once while they stay in the batch.
     let mut json_cache = ProgressJsonCache::default();
+    let mut last_write: Option<Instant> = None;
     let mut save = |p: &RlProgress,
                     m: &OptionModel,
                     w: &dyn optinf_framework::Weighter|
      -> Result<()> {
-        if let Some(path) = checkpoint {
+        // After the first iteration of this start, then at most every CHECKPOINT_INTERVAL, and
+        // always when a stop was asked for (the loop stops right after this call).
+        let due = last_write.is_none_or(|t| t.elapsed() >= CHECKPOINT_INTERVAL)
+            || optinf_framework::interrupt::requested();
+        if let Some(path) = checkpoint.filter(|_| due) {
+            last_write = Some(Instant::now());
             let v = json!({"model": m.to_json_string(), "weighter_state": w.state(), "progress": p.to_json_cached(&obs, &act, &mut json_cache)?, "restarts": restart_report});
             optinf_framework::io::write_atomic(
                 path,
@@ -307,7 +321,7 @@ pub fn run_job_checkpointed(
     }
     let (evaluation, rollouts) = evaluate(
         &model,
-        env.as_mut(),
+        &make_env,
         spec.evaluation.rollouts,
         spec.evaluation.success.as_ref(),
         seed,

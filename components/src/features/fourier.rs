@@ -26,12 +26,18 @@ use nalgebra::DMatrix;
 use optinf_framework::component::{FeatureContext, FeatureMap};
 use optinf_framework::error::{Result, SpecError};
 use optinf_framework::space::Space;
+use rayon::prelude::*;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
 use crate::kind_settings::{CheckAs, invalid};
 use crate::util::{ScaleSpec, check_input, scaling_bounds};
+
+/// Rows per block of a parallel [`FourierFeatures::transform`](FeatureMap::transform): a block of
+/// 256 states at order 3 in three dimensions is 16 384 cosines, enough to outweigh handing the block
+/// to another thread.
+const PARALLEL_ROWS: usize = 256;
 
 /// The most features a Fourier node may have.
 pub const MAX_FEATURES: usize = 100_000;
@@ -148,19 +154,27 @@ impl FeatureMap for FourierFeatures {
         let d = self.input_dim();
         check_input(&self.place, input, d)?;
         let n = input.nrows();
-        let mut out = DMatrix::zeros(n, self.count);
-        let mut x = vec![0.0; d];
-        for t in 0..n {
-            for (j, v) in x.iter_mut().enumerate() {
-                *v = ((input[(t, j)] - self.low[j]) / self.width[j]).clamp(0.0, 1.0);
-            }
-            for i in 0..self.count {
-                let c = &self.coefficients[i * d..(i + 1) * d];
-                let dot: f64 = c.iter().zip(&x).map(|(c, x)| c * x).sum();
-                out[(t, i)] = (PI * dot).cos();
-            }
-        }
-        Ok(out)
+        // Row by row into a row-major buffer (one row per state), in blocks of rows side by side
+        // on the caller's thread pool: a row's features depend on its state alone, so the bits
+        // do not depend on the blocks or the threads.
+        let mut rows = vec![0.0; n * self.count];
+        rows.par_chunks_mut(self.count * PARALLEL_ROWS)
+            .enumerate()
+            .for_each(|(block, out)| {
+                let mut x = vec![0.0; d];
+                for (r, row) in out.chunks_exact_mut(self.count).enumerate() {
+                    let t = block * PARALLEL_ROWS + r;
+                    for (j, v) in x.iter_mut().enumerate() {
+                        *v = ((input[(t, j)] - self.low[j]) / self.width[j]).clamp(0.0, 1.0);
+                    }
+                    for (i, f) in row.iter_mut().enumerate() {
+                        let c = &self.coefficients[i * d..(i + 1) * d];
+                        let dot: f64 = c.iter().zip(&x).map(|(c, x)| c * x).sum();
+                        *f = (PI * dot).cos();
+                    }
+                }
+            });
+        Ok(DMatrix::from_row_slice(n, self.count, &rows))
     }
 
     fn to_spec(&self) -> Value {

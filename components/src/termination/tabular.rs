@@ -163,10 +163,12 @@ impl Termination for TabularTermination {
 
     fn prob_terminate(&self, phi: &DMatrix<f64>) -> Result<DVector<f64>> {
         check_state_indices(PLACE, phi, self.probs.len())?;
-        Ok(DVector::from_iterator(
-            phi.nrows(),
-            phi.iter().map(|s| self.probs[*s as usize]),
-        ))
+        let probs: Vec<f64> = phi
+            .as_slice()
+            .iter()
+            .map(|s| self.probs[*s as usize])
+            .collect();
+        Ok(DVector::from_vec(probs))
     }
 
     fn fit(

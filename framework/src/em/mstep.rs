@@ -25,14 +25,17 @@
 //! * the activation is kept when its mass is 0 or all its weights are zero.
 
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 
-use crate::component::{FitNote, FitReport, Parametric, SampleWeights};
+use crate::component::{
+    Activation, FitNote, FitReport, Parametric, SampleWeights, SubPolicy, Termination,
+};
 use crate::data::Actions;
 use crate::em::forward_backward::Posterior;
 use crate::em::prepared::PreparedData;
 use crate::em::warning::EmWarning;
 use crate::error::{Error, Result};
-use crate::model::OptionModel;
+use crate::model::{Bound, OptionModel};
 use crate::spec::EmSpec;
 use crate::weighter::RlWeights;
 
@@ -201,8 +204,6 @@ pub fn m_step(
             warnings: vec![EmWarning::ZeroRlWeights { steps: n }],
         });
     }
-    let mut warnings = Vec::new();
-
     // Stacked posterior rows: marginal r_t(o), stay γ_t(o,0), switch γ_t(o,1).
     let mut marginal = vec![0.0; n * k];
     let mut stay = vec![0.0; n * k];
@@ -226,148 +227,81 @@ pub fn m_step(
         }
     }
 
-    // Sub-policies.
+    // The 2K + 1 weighted fits are independent of each other: they run side by side on the
+    // caller's thread pool, each one with its own weight buffers, and their reports and warnings
+    // are gathered in the order of the sequential M-step (the sub-policies, the terminations, the
+    // activation, each in option order), so neither the parameters nor the report depend on the
+    // number of threads. An error is the first one in that order.
+    let shared = Shared {
+        data,
+        w: &w,
+        marginal: &marginal,
+        stay: &stay,
+        switch: &switch,
+        k,
+        alpha: em.damping,
+        min_option_mass: em.min_option_mass,
+    };
+    // Whether option o keeps its sub-policy and termination (from its posterior mass alone), for
+    // the termination fits, which run beside the sub-policy fits.
+    let kept: Vec<bool> = (0..k)
+        .map(|o| {
+            let (mut mass, mut any) = (0.0, false);
+            for row in 0..n {
+                let r = marginal[row * k + o];
+                mass += r;
+                any |= w[row] * r != 0.0;
+            }
+            mass < em.min_option_mass || !any
+        })
+        .collect();
+    let (activation, terminations, sub_policies) = model.components_mut();
+    let (subs, (terms, act)) = rayon::join(
+        || {
+            sub_policies
+                .par_iter_mut()
+                .enumerate()
+                .map(|(o, c)| fit_sub_policy(&shared, o, c))
+                .collect::<Vec<_>>()
+        },
+        || {
+            rayon::join(
+                || {
+                    terminations
+                        .par_iter_mut()
+                        .enumerate()
+                        .map(|(o, c)| {
+                            if kept[o] {
+                                Ok((FitReport::kept(), Vec::new()))
+                            } else {
+                                fit_termination(&shared, o, c)
+                            }
+                        })
+                        .collect::<Vec<_>>()
+                },
+                || fit_activation(&shared, activation),
+            )
+        },
+    );
+    let mut warnings = Vec::new();
     let mut kept_options = Vec::new();
     let mut sub_reports = Vec::with_capacity(k);
-    let mut values = vec![0.0; n];
-    let alpha = em.damping;
-    for o in 0..k {
-        let mut mass = 0.0;
-        for row in 0..n {
-            let r = marginal[row * k + o];
-            values[row] = w[row] * r;
-            mass += r;
-        }
-        if mass < em.min_option_mass || values.iter().all(|v| *v == 0.0) {
-            if mass < em.min_option_mass {
-                warnings.push(EmWarning::UnusedOption {
-                    option: o,
-                    mass,
-                    min_option_mass: em.min_option_mass,
-                });
-            }
+    for (o, r) in subs.into_iter().enumerate() {
+        let (report, w) = r?;
+        if kept[o] {
             kept_options.push(o);
-            sub_reports.push(FitReport::kept());
-            continue;
-        }
-        let node = model.sub_policies()[o].node;
-        let phi = data.features().get(node);
-        let sw = SampleWeights::with_mass(&values, mass);
-        let actions = data.actions();
-        let report = damped(model.sub_policy_mut(o), alpha, |c| c.fit(phi, actions, sw))
-            .map_err(|e| e.within(format!("M-step of option {o}, sub_policy[{o}]")))?;
-        for note in &report.notes {
-            match note {
-                FitNote::VarianceAtFloor {
-                    raised,
-                    dims,
-                    floor,
-                } => warnings.push(EmWarning::VarianceAtFloor {
-                    option: o,
-                    kind: model.sub_policies()[o].component.kind().to_string(),
-                    samples: values.iter().filter(|v| **v > 0.0).count(),
-                    identical_actions: identical_actions(actions, &values),
-                    raised: *raised,
-                    dims: *dims,
-                    floor: *floor,
-                }),
-                FitNote::ParameterAtBound { .. } => warnings.extend(at_bound(
-                    note,
-                    format!("sub_policy[{o}]"),
-                    model.sub_policies()[o].component.kind(),
-                )),
-            }
         }
         sub_reports.push(report);
+        warnings.extend(w);
     }
-
-    // Terminations.
     let mut term_reports = Vec::with_capacity(k);
-    let mut targets = vec![0.0; n];
-    // The first rows of the trajectories, marked once (not searched for per row and option).
-    let mut is_start = vec![false; n];
-    for i in 0..data.trajectories() {
-        let (start, _) = data.span(i);
-        if start < n {
-            is_start[start] = true;
-        }
-    }
-    for o in 0..k {
-        if kept_options.contains(&o) {
-            term_reports.push(FitReport::kept());
-            continue;
-        }
-        let mut mass = 0.0;
-        for row in 0..n {
-            if is_start[row] {
-                values[row] = 0.0;
-                targets[row] = 0.5;
-                continue;
-            }
-            let prev = marginal[(row - 1) * k + o];
-            if prev <= 0.0 {
-                values[row] = 0.0;
-                targets[row] = 0.5;
-                continue;
-            }
-            values[row] = w[row] * prev;
-            targets[row] = (1.0 - stay[row * k + o] / prev).clamp(0.0, 1.0);
-            mass += prev;
-        }
-        if mass < em.min_option_mass || values.iter().all(|v| *v == 0.0) {
-            term_reports.push(FitReport::kept());
-            continue;
-        }
-        let node = model.terminations()[o].node;
-        let phi = data.features().get(node);
-        let sw = SampleWeights::with_mass(&values, mass);
-        let report = damped(model.termination_mut(o), alpha, |c| {
-            c.fit(phi, &targets, sw)
-        })
-        .map_err(|e| e.within(format!("M-step of option {o}, termination[{o}]")))?;
-        for note in &report.notes {
-            warnings.extend(at_bound(
-                note,
-                format!("termination[{o}]"),
-                model.terminations()[o].component.kind(),
-            ));
-        }
+    for r in terms {
+        let (report, w) = r?;
         term_reports.push(report);
+        warnings.extend(w);
     }
-
-    // Activation.
-    let mut act_targets = DMatrix::from_element(n, k, 1.0 / k as f64);
-    let mut mass = 0.0;
-    for row in 0..n {
-        let total: f64 = switch[row * k..(row + 1) * k].iter().sum();
-        if total > 0.0 {
-            for o in 0..k {
-                act_targets[(row, o)] = switch[row * k + o] / total;
-            }
-            values[row] = w[row] * total;
-        } else {
-            values[row] = 0.0;
-        }
-        mass += total;
-    }
-    let activation = if mass <= 0.0 || values.iter().all(|v| *v == 0.0) {
-        FitReport::kept()
-    } else {
-        let node = model.activation().node;
-        let phi = data.features().get(node);
-        let sw = SampleWeights::with_mass(&values, mass);
-        damped(model.activation_mut(), alpha, |c| {
-            c.fit(phi, &act_targets, sw)
-        })
-        .map_err(|e| e.within("M-step, activation"))?
-    };
-    for note in &activation.notes {
-        warnings.extend(at_bound(
-            note,
-            "activation".into(),
-            model.activation().component.kind(),
-        ));
-    }
+    let (activation, w) = act?;
+    warnings.extend(w);
     Ok(MStepReport {
         kept_options,
         activation,
@@ -376,6 +310,148 @@ pub fn m_step(
         skipped: false,
         warnings,
     })
+}
+
+/// What every fit of one M-step reads: the data, the RL weight of each row and the stacked
+/// posterior rows (marginal r_t(o), stay γ_t(o,0), switch γ_t(o,1), row-major `n × K`).
+struct Shared<'a> {
+    data: &'a PreparedData,
+    w: &'a [f64],
+    marginal: &'a [f64],
+    stay: &'a [f64],
+    switch: &'a [f64],
+    k: usize,
+    alpha: f64,
+    min_option_mass: f64,
+}
+
+/// A fit's report and the warnings it raised.
+type FitOutcome = Result<(FitReport, Vec<EmWarning>)>;
+
+/// Sub-policy o: weights w_t · p(o_t = o | τ), target the observed a_t (the table above).
+fn fit_sub_policy(sh: &Shared<'_>, o: usize, c: &mut Bound<Box<dyn SubPolicy>>) -> FitOutcome {
+    let (n, k) = (sh.w.len(), sh.k);
+    let mut values = vec![0.0; n];
+    let mut mass = 0.0;
+    for (row, v) in values.iter_mut().enumerate() {
+        let r = sh.marginal[row * k + o];
+        *v = sh.w[row] * r;
+        mass += r;
+    }
+    let mut warnings = Vec::new();
+    if mass < sh.min_option_mass || values.iter().all(|v| *v == 0.0) {
+        if mass < sh.min_option_mass {
+            warnings.push(EmWarning::UnusedOption {
+                option: o,
+                mass,
+                min_option_mass: sh.min_option_mass,
+            });
+        }
+        return Ok((FitReport::kept(), warnings));
+    }
+    let phi = sh.data.features().get(c.node);
+    let sw = SampleWeights::with_mass(&values, mass);
+    let actions = sh.data.actions();
+    let component = c.component.as_mut();
+    let report = damped(component, sh.alpha, |c| c.fit(phi, actions, sw))
+        .map_err(|e| e.within(format!("M-step of option {o}, sub_policy[{o}]")))?;
+    let kind = component.kind();
+    for note in &report.notes {
+        match note {
+            FitNote::VarianceAtFloor {
+                raised,
+                dims,
+                floor,
+            } => warnings.push(EmWarning::VarianceAtFloor {
+                option: o,
+                kind: kind.to_string(),
+                samples: values.iter().filter(|v| **v > 0.0).count(),
+                identical_actions: identical_actions(actions, &values),
+                raised: *raised,
+                dims: *dims,
+                floor: *floor,
+            }),
+            FitNote::ParameterAtBound { .. } => {
+                warnings.extend(at_bound(note, format!("sub_policy[{o}]"), kind))
+            }
+        }
+    }
+    Ok((report, warnings))
+}
+
+/// Termination o: rows t ≥ 2 (the first row of each trajectory has weight 0), weights
+/// w_t · p(o_{t−1} = o | τ), targets 1 − γ_t(o,0) / p(o_{t−1} = o | τ).
+fn fit_termination(sh: &Shared<'_>, o: usize, c: &mut Bound<Box<dyn Termination>>) -> FitOutcome {
+    let (n, k) = (sh.w.len(), sh.k);
+    let mut values = vec![0.0; n];
+    let mut targets = vec![0.5; n];
+    // The first rows of the trajectories, marked once (not searched for per row).
+    let mut is_start = vec![false; n];
+    for i in 0..sh.data.trajectories() {
+        let (start, _) = sh.data.span(i);
+        if start < n {
+            is_start[start] = true;
+        }
+    }
+    let mut mass = 0.0;
+    for row in 0..n {
+        if is_start[row] {
+            continue;
+        }
+        let prev = sh.marginal[(row - 1) * k + o];
+        if prev <= 0.0 {
+            continue;
+        }
+        values[row] = sh.w[row] * prev;
+        targets[row] = (1.0 - sh.stay[row * k + o] / prev).clamp(0.0, 1.0);
+        mass += prev;
+    }
+    if mass < sh.min_option_mass || values.iter().all(|v| *v == 0.0) {
+        return Ok((FitReport::kept(), Vec::new()));
+    }
+    let phi = sh.data.features().get(c.node);
+    let sw = SampleWeights::with_mass(&values, mass);
+    let component = c.component.as_mut();
+    let report = damped(component, sh.alpha, |c| c.fit(phi, &targets, sw))
+        .map_err(|e| e.within(format!("M-step of option {o}, termination[{o}]")))?;
+    let warnings = report
+        .notes
+        .iter()
+        .filter_map(|note| at_bound(note, format!("termination[{o}]"), component.kind()))
+        .collect();
+    Ok((report, warnings))
+}
+
+/// The activation: weights w_t · Σ_o γ_t(o,1), targets γ_t(·,1) / Σ_o γ_t(o,1).
+fn fit_activation(sh: &Shared<'_>, c: &mut Bound<Box<dyn Activation>>) -> FitOutcome {
+    let (n, k) = (sh.w.len(), sh.k);
+    let mut act_targets = DMatrix::from_element(n, k, 1.0 / k as f64);
+    let mut values = vec![0.0; n];
+    let mut mass = 0.0;
+    for row in 0..n {
+        let total: f64 = sh.switch[row * k..(row + 1) * k].iter().sum();
+        if total > 0.0 {
+            for o in 0..k {
+                act_targets[(row, o)] = sh.switch[row * k + o] / total;
+            }
+            values[row] = sh.w[row] * total;
+        }
+        mass += total;
+    }
+    if mass <= 0.0 || values.iter().all(|v| *v == 0.0) {
+        return Ok((FitReport::kept(), Vec::new()));
+    }
+    let phi = sh.data.features().get(c.node);
+    let sw = SampleWeights::with_mass(&values, mass);
+    let component = c.component.as_mut();
+    let report = damped(component, sh.alpha, |c| c.fit(phi, &act_targets, sw))
+        .map_err(|e| e.within("M-step, activation"))?;
+    let warnings = report
+        .notes
+        .iter()
+        .filter_map(|note| at_bound(note, "activation".into(), component.kind()))
+        .collect();
+    Ok((report, warnings))
 }
 
 /// The warning of a fit's general [`FitNote::ParameterAtBound`] about `component` (`None` for

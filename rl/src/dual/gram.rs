@@ -17,6 +17,7 @@
 //! blocks takes the one product. The test below checks the bits on both sides of each threshold.
 
 use nalgebra::{DMatrix, DMatrixView, Dyn};
+use rayon::prelude::*;
 
 /// nalgebra multiplies matrices whose every side is at least this with `matrixmultiply`'s GEMM
 /// (below, with its own loops, whose rounding differs).
@@ -46,27 +47,35 @@ pub fn gram(x: &DMatrix<f64>) -> DMatrix<f64> {
     if m < 2 * BLOCK {
         return xt * x;
     }
-    let mut out = DMatrix::zeros(m, m);
+    // The block columns: every one at least BLOCK wide (the last takes the remainder).
+    let mut blocks = Vec::new();
     let mut start = 0;
     while start < m {
-        // The last block takes the remainder, so that every block is at least BLOCK wide.
         let width = if m - start < 2 * BLOCK {
             m - start
         } else {
             BLOCK
         };
-        // Rows start.. of the block column start..start + width: the diagonal block and all
-        // below it, (m − start) × width, both sides at least BLOCK ≥ GEMM_MIN_SIDE.
-        let rows = m - start;
-        let block = xt.rows(start, rows) * x.columns(start, width);
+        blocks.push((start, width));
+        start += width;
+    }
+    // Rows start.. of the block column start..start + width: the diagonal block and all below
+    // it, (m − start) × width, both sides at least BLOCK ≥ GEMM_MIN_SIDE. The blocks are
+    // independent products, computed in parallel on the caller's thread pool; each one's bits do
+    // not depend on the thread that computes it.
+    let products: Vec<DMatrix<f64>> = blocks
+        .par_iter()
+        .map(|&(start, width)| xt.rows(start, m - start) * x.columns(start, width))
+        .collect();
+    let mut out = DMatrix::zeros(m, m);
+    for (&(start, width), block) in blocks.iter().zip(&products) {
         for b in 0..width {
-            for a in 0..rows {
+            for a in 0..m - start {
                 let v = block[(a, b)];
                 out[(start + a, start + b)] = v;
                 out[(start + b, start + a)] = v;
             }
         }
-        start += width;
     }
     out
 }

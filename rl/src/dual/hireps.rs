@@ -445,17 +445,14 @@ impl HiRepsProblem<'_> {
         if features {
             // Σ_i ŵ_i Δφ_i Δφ_iᵀ as one matrix product (the dominant cost: N m²).
             let sw: Vec<f64> = wi.iter().map(|w| w.sqrt()).collect();
-            // √ŵ_i Δφ_i, written in one pass over the column-major storage, column by column
-            // (slices, so that the loop is vectorised; nalgebra's element iterator is not).
+            // √ŵ_i Δφ_i, written in one pass over the column-major storage, column by column,
+            // into uninitialised capacity (no zeroing first). The columns are slices, whose
+            // zipped iterator has an exact length, so that `extend` is a vectorised loop;
+            // nalgebra's element iterator is not.
             let (n_s, m_cols) = self.dphi.shape();
-            let mut scaled_data = vec![0.0; n_s * m_cols];
-            for (out, col) in scaled_data
-                .chunks_exact_mut(n_s)
-                .zip(self.dphi.as_slice().chunks_exact(n_s))
-            {
-                for ((o, x), r) in out.iter_mut().zip(col).zip(&sw) {
-                    *o = x * r;
-                }
+            let mut scaled_data = Vec::with_capacity(n_s * m_cols);
+            for col in self.dphi.as_slice().chunks_exact(n_s) {
+                scaled_data.extend(col.iter().zip(&sw).map(|(x, r)| x * r));
             }
             let scaled = DMatrix::from_vec(n_s, m_cols, scaled_data);
             let second = gram(&scaled);
