@@ -363,11 +363,22 @@ pub fn check_features(place: &str, phi: &DMatrix<f64>, expected: usize) -> Resul
     if phi.nrows() == 0 {
         return Err(Error::input(place, "empty batch: give at least one row"));
     }
-    // 0·v is ±0 for a finite v and NaN for NaN or ±∞, so the sum is 0 exactly when every
-    // feature is: a branch-free pass the compiler vectorises (this runs at every M-step), and
-    // the position is searched only when it fails.
+    // 0·v is ±0 for a finite v and NaN for NaN or ±∞, so a sum of them is 0 exactly when every
+    // feature is finite: a branch-free pass (this runs at every component call), kept in eight
+    // independent sums so that it is not one chain of dependent additions and the compiler can
+    // vectorise it; the position is searched only when it fails.
     let values = phi.as_slice();
-    let all_finite = values.iter().fold(0.0, |acc, v| acc + 0.0 * v) == 0.0;
+    let mut sums = [0.0f64; 8];
+    let mut chunks = values.chunks_exact(8);
+    for c in &mut chunks {
+        for (s, v) in sums.iter_mut().zip(c) {
+            *s += 0.0 * v;
+        }
+    }
+    for (s, v) in sums.iter_mut().zip(chunks.remainder()) {
+        *s += 0.0 * v;
+    }
+    let all_finite = sums.iter().all(|s| *s == 0.0);
     if let Some(i) = (!all_finite)
         .then(|| values.iter().position(|v| !v.is_finite()))
         .flatten()
@@ -403,5 +414,14 @@ mod tests {
         // Huge finite values pass (0·v is still 0).
         let big = DMatrix::from_element(2, 2, f64::MAX);
         assert!(check_features("f", &big, 2).is_ok());
+        // A bad value in the part summed eight at a time, and in the remainder after it.
+        let wide = DMatrix::from_fn(7, 3, |i, j| (i + 10 * j) as f64);
+        assert!(check_features("f", &wide, 3).is_ok());
+        for (r, c) in [(3, 1), (6, 2)] {
+            let mut m = wide.clone();
+            m[(r, c)] = f64::NAN;
+            let e = check_features("f", &m, 3).unwrap_err().to_string();
+            assert!(e.contains(&format!("feature row {r}, column {c}")), "{e}");
+        }
     }
 }
