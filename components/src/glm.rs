@@ -47,6 +47,7 @@ use optinf_framework::error::{Error, Result, SpecError};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::vmath::avx2_method;
 use crate::vmath::{exp_clamped, ln_positive};
 
 /// Logits up to this bound are exponentiated without the max shift of the log-sum-exp (e^700 and
@@ -465,8 +466,13 @@ impl Pass {
         }
     }
 
-    /// The logits, log-normalisers and probabilities at the (K − 1) × d weights `theta`.
-    fn evaluate(&mut self, theta: &DMatrix<f64>, phi: &DMatrix<f64>) {
+    avx2_method!(
+        /// The logits, log-normalisers and probabilities at the (K − 1) × d weights `theta`.
+        fn evaluate / evaluate_avx2(&mut self, theta: &DMatrix<f64>, phi: &DMatrix<f64>) -> () = evaluate_body;
+    );
+
+    #[inline(always)]
+    fn evaluate_body(&mut self, theta: &DMatrix<f64>, phi: &DMatrix<f64>) {
         let n = phi.nrows();
         let r = theta.nrows();
         phi.mul_to(&theta.transpose(), &mut self.z);
@@ -505,9 +511,14 @@ impl Pass {
         }
     }
 
-    /// J(θ) = Σ_t (Σ_{o<r} w̃_t y_t(o) z_t(o) − u_t lse_t) − (λ/2)‖θ‖², summed in the order of t
-    /// (rows without weight skipped, so that they cannot make J undefined).
-    fn objective(&self, data: &FitData<'_>, theta: &DMatrix<f64>, l2: f64) -> f64 {
+    avx2_method!(
+        /// J(θ) = Σ_t (Σ_{o<r} w̃_t y_t(o) z_t(o) − u_t lse_t) − (λ/2)‖θ‖², summed in the order
+        /// of t (rows without weight skipped, so that they cannot make J undefined).
+        fn objective / objective_avx2(&self, data: &FitData<'_>, theta: &DMatrix<f64>, l2: f64) -> f64 = objective_body;
+    );
+
+    #[inline(always)]
+    fn objective_body(&self, data: &FitData<'_>, theta: &DMatrix<f64>, l2: f64) -> f64 {
         let r = self.z.ncols();
         let mut j = 0.0;
         for (t, u) in data.u.iter().enumerate() {
@@ -550,12 +561,23 @@ impl Derivatives {
         }
     }
 
-    /// The gradient g_o = Φᵀ (w̃ y(o) − u π(o)) − λ θ_o (class-major) and the negative Hessian
-    /// H_{o,o'} = Φᵀ diag(u π(o) (δ_{oo'} − π(o'))) Φ + λ I δ_{oo'} at `pass`: g from Φᵀ E (dot
-    /// products down Φ's columns), H from one matrix product Φᵀ [C_{00} ∘ Φ | C_{01} ∘ Φ | …] (a
-    /// GEMM of d × T by T × P·d) instead of a sum of T outer products. H is filled from the upper
-    /// triangle of each diagonal block, so it is exactly symmetric.
-    fn evaluate(
+    avx2_method!(
+        /// The gradient g_o = Φᵀ (w̃ y(o) − u π(o)) − λ θ_o (class-major) and the negative
+        /// Hessian H_{o,o'} = Φᵀ diag(u π(o) (δ_{oo'} − π(o'))) Φ + λ I δ_{oo'} at `pass`: g from
+        /// Φᵀ E (dot products down Φ's columns), H from one matrix product Φᵀ [C_{00} ∘ Φ |
+        /// C_{01} ∘ Φ | …] (a GEMM of d × T by T × P·d) instead of a sum of T outer products. H is
+        /// filled from the upper triangle of each diagonal block, so it is exactly symmetric.
+        fn evaluate / evaluate_avx2(
+            &mut self,
+            data: &FitData<'_>,
+            pass: &Pass,
+            theta: &DMatrix<f64>,
+            l2: f64
+        ) -> (DVector<f64>, DMatrix<f64>) = evaluate_body;
+    );
+
+    #[inline(always)]
+    fn evaluate_body(
         &mut self,
         data: &FitData<'_>,
         pass: &Pass,

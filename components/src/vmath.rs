@@ -11,6 +11,47 @@
 //!
 //! Accuracy, tested against `f64::exp` and `f64::ln`: relative error below 1e-15 (a few units in
 //! the last place) on the stated domains.
+//!
+//! [`avx2_method`] compiles a method's loops a second time for AVX2 (four lanes where the baseline
+//! has SSE2's two) and runs that copy where the CPU has AVX2. FMA is not enabled, so every value
+//! still takes the same IEEE operations, and the bits do not depend on which copy ran.
+
+/// `avx2_method!(fn name / name_avx2(&mut self, a: A, ...) -> R = body;)` (or `&self`) defines
+/// `name`, which runs the `#[inline(always)]` method `body` compiled for AVX2 (the copy
+/// `name_avx2`) when the CPU has it, and as compiled for the baseline otherwise (see the module's
+/// note on determinism).
+macro_rules! avx2_method {
+    (@impl $(#[$meta:meta])* fn $name:ident / $avx2:ident ($($recv:tt)+) $s:ident ($($arg:ident : $ty:ty),*) -> $ret:ty = $body:ident) => {
+        $(#[$meta])*
+        fn $name($($recv)+, $($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked on the line above.
+                #[allow(unsafe_code)]
+                return unsafe { $s.$avx2($($arg),*) };
+            }
+            $s.$body($($arg),*)
+        }
+
+        /// The method's body compiled for AVX2.
+        ///
+        /// # Safety
+        /// The CPU must have AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(unsafe_code)]
+        unsafe fn $avx2($($recv)+, $($arg: $ty),*) -> $ret {
+            $s.$body($($arg),*)
+        }
+    };
+    ($(#[$meta:meta])* fn $name:ident / $avx2:ident (&mut $s:ident $(, $arg:ident : $ty:ty)*) -> $ret:ty = $body:ident;) => {
+        avx2_method!(@impl $(#[$meta])* fn $name / $avx2 (&mut $s) $s ($($arg: $ty),*) -> $ret = $body);
+    };
+    ($(#[$meta:meta])* fn $name:ident / $avx2:ident (&$s:ident $(, $arg:ident : $ty:ty)*) -> $ret:ty = $body:ident;) => {
+        avx2_method!(@impl $(#[$meta])* fn $name / $avx2 (&$s) $s ($($arg: $ty),*) -> $ret = $body);
+    };
+}
+pub(crate) use avx2_method;
 
 const LOG2E: f64 = std::f64::consts::LOG2_E;
 /// ln 2 split so that k · LN2_HI is exact for integers |k| < 2^11 (Cody–Waite reduction).

@@ -256,33 +256,30 @@ pub fn m_step(
         })
         .collect();
     let (activation, terminations, sub_policies) = model.components_mut();
-    let (subs, (terms, act)) = rayon::join(
-        || {
-            sub_policies
-                .par_iter_mut()
-                .enumerate()
-                .map(|(o, c)| fit_sub_policy(&shared, o, c))
-                .collect::<Vec<_>>()
-        },
-        || {
-            rayon::join(
-                || {
-                    terminations
-                        .par_iter_mut()
-                        .enumerate()
-                        .map(|(o, c)| {
-                            if kept[o] {
-                                Ok((FitReport::kept(), Vec::new()))
-                            } else {
-                                fit_termination(&shared, o, c)
-                            }
-                        })
-                        .collect::<Vec<_>>()
-                },
-                || fit_activation(&shared, activation),
-            )
-        },
-    );
+    // The activation first: it is usually the largest fit, and the first half of the list is
+    // the part the calling thread keeps, so it starts at once while another thread takes the
+    // rest.
+    let mut fits: Vec<Fit<'_>> = Vec::with_capacity(2 * k + 1);
+    fits.push(Fit::Activation(activation));
+    fits.extend(sub_policies.iter_mut().map(Fit::SubPolicy));
+    fits.extend(terminations.iter_mut().map(Fit::Termination));
+    let run = |(i, fit): (usize, Fit<'_>)| match fit {
+        Fit::Activation(c) => fit_activation(&shared, c),
+        Fit::SubPolicy(c) => fit_sub_policy(&shared, i - 1, c),
+        Fit::Termination(_) if kept[i - 1 - k] => Ok((FitReport::kept(), Vec::new())),
+        Fit::Termination(c) => fit_termination(&shared, i - 1 - k, c),
+    };
+    // One thread: the fits in order on the caller's thread, with no hand-over to the pool.
+    let mut outcomes: Vec<FitOutcome> = if rayon::current_num_threads() > 1 {
+        fits.into_par_iter().enumerate().map(run).collect()
+    } else {
+        fits.into_iter().enumerate().map(run).collect()
+    };
+    let terms = outcomes.split_off(k + 1);
+    let subs = outcomes.split_off(1);
+    let act = outcomes
+        .pop()
+        .unwrap_or_else(|| Ok((FitReport::kept(), Vec::new())));
     let mut warnings = Vec::new();
     let mut kept_options = Vec::new();
     let mut sub_reports = Vec::with_capacity(k);
@@ -310,6 +307,13 @@ pub fn m_step(
         skipped: false,
         warnings,
     })
+}
+
+/// One of the M-step's fits: the component it fits (the option is its place in the list).
+enum Fit<'m> {
+    SubPolicy(&'m mut Bound<Box<dyn SubPolicy>>),
+    Termination(&'m mut Bound<Box<dyn Termination>>),
+    Activation(&'m mut Bound<Box<dyn Activation>>),
 }
 
 /// What every fit of one M-step reads: the data, the RL weight of each row and the stacked
