@@ -315,15 +315,36 @@ impl HiRepsProblem<'_> {
         let xi = if with_xi { xi } else { 0.0 };
         let delta = bellman_errors(self.rewards, self.dphi, v);
         let power = 1.0 + xi / eta;
-        let mut m = f64::NEG_INFINITY;
+        // δ_i / η once per sample (the same division the exponents always made, K times).
+        let scaled: Vec<f64> = delta.iter().map(|d| d / eta).collect();
+        let log_resp = self.log_resp.as_slice();
+        // m = max ℓ_io over the terms with λ > −∞. A maximum is exact, so eight running maxima
+        // (a loop the compiler vectorises) give the bits of one running maximum.
+        let mut maxima = [f64::NEG_INFINITY; 8];
         for o in 0..k {
-            for (i, d) in delta.iter().enumerate() {
-                let lam = self.log_resp[(i, o)];
-                if lam > f64::NEG_INFINITY {
-                    m = m.max(d / eta + power * lam);
+            let lam_col = &log_resp[o * n_s..(o + 1) * n_s];
+            let mut lams = lam_col.chunks_exact(8);
+            let mut ds = scaled.chunks_exact(8);
+            for (lc, dc) in (&mut lams).zip(&mut ds) {
+                for ((mx, lam), d) in maxima.iter_mut().zip(lc).zip(dc) {
+                    let l = d + power * lam;
+                    *mx = if *lam > f64::NEG_INFINITY && l > *mx {
+                        l
+                    } else {
+                        *mx
+                    };
                 }
             }
+            for ((lam, d), mx) in lams.remainder().iter().zip(ds.remainder()).zip(&mut maxima) {
+                let l = d + power * lam;
+                *mx = if *lam > f64::NEG_INFINITY && l > *mx {
+                    l
+                } else {
+                    *mx
+                };
+            }
         }
+        let m = maxima.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         // Unnormalised moments; divided by s at the end.
         let (mut s, mut ea, mut el, mut eaa, mut eal, mut ell) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
         // Per-sample weights are only needed for the value-function features (none in
@@ -332,35 +353,48 @@ impl HiRepsProblem<'_> {
         let len = if features { n_s } else { 0 };
         let (mut wi, mut wa, mut wl) = (vec![0.0; len], vec![0.0; len], vec![0.0; len]);
         // The exponentials of one option's column first, in a loop of plain arithmetic that the
-        // compiler vectorises; then the sums in the same order as ever, so the bits do not change.
+        // compiler vectorises; then the six sums over the samples in the same order as ever (so
+        // the bits do not change); then the per-sample sums, a separate loop of independent
+        // entries that the compiler vectorises.
         let mut col_exp = vec![0.0; n_s];
         for o in 0..k {
             // Column o of the column-major N × K matrix.
-            let lam_col = &self.log_resp.as_slice()[o * n_s..(o + 1) * n_s];
-            for ((x, d), lam) in col_exp.iter_mut().zip(&delta).zip(lam_col) {
+            let lam_col = &log_resp[o * n_s..(o + 1) * n_s];
+            for ((x, d), lam) in col_exp.iter_mut().zip(&scaled).zip(lam_col) {
                 // A term of λ = −∞ is skipped below; its argument is replaced by 0 here (a
                 // select, not a branch, so that the loop is vectorised).
-                let arg = d / eta + power * lam - m;
+                let arg = d + power * lam - m;
                 *x = if *lam == f64::NEG_INFINITY { 0.0 } else { arg };
             }
             exp_neg_in_place(&mut col_exp);
-            for i in 0..n_s {
-                let lam = lam_col[i];
-                if lam == f64::NEG_INFINITY {
+            for ((lam, d), e) in lam_col.iter().zip(&delta).zip(&col_exp) {
+                if *lam == f64::NEG_INFINITY {
                     continue;
                 }
-                let a = delta[i] + xi * lam;
-                let e = col_exp[i];
+                let (lam, e) = (*lam, *e);
+                let a = d + xi * lam;
                 s += e;
                 ea += e * a;
                 el += e * lam;
                 eaa += e * a * a;
                 eal += e * a * lam;
                 ell += e * lam * lam;
-                if features {
-                    wi[i] += e;
-                    wa[i] += e * a;
-                    wl[i] += e * lam;
+            }
+            if features {
+                // A skipped term adds +0 to a sum that starts at +0, which changes no bit.
+                for (((((wi, wa), wl), lam), d), e) in wi
+                    .iter_mut()
+                    .zip(wa.iter_mut())
+                    .zip(wl.iter_mut())
+                    .zip(lam_col)
+                    .zip(&delta)
+                    .zip(&col_exp)
+                {
+                    let keep = *lam > f64::NEG_INFINITY;
+                    let a = d + xi * lam;
+                    *wi += if keep { *e } else { 0.0 };
+                    *wa += if keep { e * a } else { 0.0 };
+                    *wl += if keep { e * lam } else { 0.0 };
                 }
             }
         }
