@@ -293,22 +293,30 @@ impl Experiment {
             o.plugins_loaded(&prepared.plugins);
             o.planned(prepared.jobs.len(), pending.len());
         }
-        let failures: Vec<(String, Error)> = pending
-            .par_iter()
-            .filter_map(|job| {
-                let checkpoint = driver.checkpoint_path(&job.id);
-                // After a stop request no job starts: the finished ones are saved, the rest
-                // run on resume.
-                let outcome =
-                    optinf_framework::interrupt::check(|| format!("job {} not started", job.id))
-                        .and_then(|()| prepared.run_job(job, Some(&checkpoint)))
-                        .and_then(|record| driver.save(&job.id, &record).map(|()| record));
-                if let Some(o) = &options.observer {
-                    o.finished(&job.id, outcome.as_ref());
-                }
-                outcome.err().map(|e| (job.id.clone(), e))
-            })
-            .collect();
+        // The jobs run inside the thread pool, not on the calling thread: the parallel work of a
+        // job (its rollouts, E-step, M-step fits, dual passes) is then shared with the pool's
+        // other threads by work stealing, with the job's own thread taking part, instead of
+        // being handed over to the pool and back (a blocked caller woken for every parallel
+        // step) when a job runs on the caller's thread, as a lone job does.
+        let failures: Vec<(String, Error)> = rayon::scope(|_| {
+            pending
+                .par_iter()
+                .filter_map(|job| {
+                    let checkpoint = driver.checkpoint_path(&job.id);
+                    // After a stop request no job starts: the finished ones are saved, the rest
+                    // run on resume.
+                    let outcome = optinf_framework::interrupt::check(|| {
+                        format!("job {} not started", job.id)
+                    })
+                    .and_then(|()| prepared.run_job(job, Some(&checkpoint)))
+                    .and_then(|record| driver.save(&job.id, &record).map(|()| record));
+                    if let Some(o) = &options.observer {
+                        o.finished(&job.id, outcome.as_ref());
+                    }
+                    outcome.err().map(|e| (job.id.clone(), e))
+                })
+                .collect()
+        });
         if !failures.is_empty() {
             return Err(jobs_failed(
                 failures,
