@@ -44,7 +44,11 @@ pub(super) fn figures(registry: &Registry, opts: &BenchOptions, sink: &mut Sink<
         };
         let name = format!("em_iteration/pendulum/{episodes}");
         if opts.wants(&name) {
-            let mut f = em_iteration(registry, &name, "linear_gaussian", episodes, reps)?;
+            // Inside the thread pool, as an experiment's jobs run (`Experiment::run`): the
+            // iteration's parallel steps are shared by work stealing, not handed over from this
+            // thread and back.
+            let mut f =
+                rayon::scope(|_| em_iteration(registry, &name, "linear_gaussian", episodes, reps))?;
             f.extra.insert("options".into(), json!(3));
             sink.push(f);
         }
