@@ -275,6 +275,54 @@ fn penalty(model: &OptionModel) -> f64 {
     p
 }
 
+/// The M-step runs its five fits side by side (`docs/algorithms.md#m-step-targets`): on pools of 1,
+/// 2 and 3 threads, five EM iterations give every parameter and every fit report bit for bit the
+/// same.
+#[test]
+fn the_m_step_gives_the_same_bits_on_any_number_of_threads() {
+    let registry = registry();
+    let (_, data, _) = data_and_latent_states(&registry);
+    let spec = fit_spec(0.01, 0.0, 5);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
+            initialize(&mut model, Some(&data), &spec.init, spec.seed).unwrap();
+            let prepared = PreparedData::new(&model, &data).unwrap();
+            let mut reports = Vec::new();
+            for _ in 0..5 {
+                let e = e_step(&model, &prepared).unwrap();
+                reports.push(m_step(&mut model, &prepared, &e.posteriors, None, &spec.em).unwrap());
+            }
+            (model.snapshot(), reports)
+        })
+    };
+    let bits = |p: &optinf_framework::model::ModelParameters| -> Vec<u64> {
+        p.activation
+            .iter()
+            .chain(p.terminations.iter().flatten())
+            .chain(p.sub_policies.iter().flatten())
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    let (one, one_reports) = run(1);
+    for threads in [2, 3] {
+        let (many, many_reports) = run(threads);
+        assert_eq!(
+            bits(&one),
+            bits(&many),
+            "{threads} threads: parameters differ"
+        );
+        assert_eq!(
+            one_reports, many_reports,
+            "{threads} threads: reports differ"
+        );
+    }
+}
+
 #[test]
 fn with_the_default_l2_em_never_lowers_the_penalised_likelihood() {
     let registry = registry();
