@@ -168,3 +168,70 @@ pub fn rollouts_over(
         rollouts,
     )?))
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use serde_json::json;
+
+    /// More rollouts than one block, on pools of 1, 2 and 3 threads: the same statistics, bit for
+    /// bit, and the same kept rollouts.
+    #[test]
+    fn the_evaluation_does_not_depend_on_the_threads() {
+        let registry = crate::registry().unwrap();
+        let env_spec = json!({"type": "two_rooms"});
+        let make_env = || super::super::imitation::build_environment(&registry, &env_spec);
+        let probe = make_env().unwrap();
+        let spec = OptionModel::parse_spec(
+            &json!({
+                "options": 4,
+                "activation": {"type": "tabular"},
+                "termination": {"type": "tabular", "init_prob": 0.5},
+                "sub_policy": {"type": "categorical"},
+                "init": {"type": "perturb", "scale": 0.5}
+            })
+            .to_string(),
+            "model",
+        )
+        .unwrap();
+        let mut model = OptionModel::build(
+            &spec,
+            &registry,
+            Some(&probe.observation_space()),
+            Some(&probe.action_space()),
+        )
+        .unwrap();
+        optinf_framework::em::initialize(&mut model, None, &spec.init, 5).unwrap();
+        let n = EVALUATION_BLOCK * 2 + 3;
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| evaluate(&model, &make_env, n, Some(&Success::Terminated), 9, 3))
+                .unwrap()
+        };
+        let (one, kept_one) = run(1);
+        assert_eq!(one.rollouts, n);
+        assert_eq!(kept_one.len(), 3);
+        let bits = |e: &Evaluation| {
+            let mut v = vec![
+                e.success_rate.unwrap().to_bits(),
+                e.success_rate_mean_action.unwrap().to_bits(),
+                e.average_reward.to_bits(),
+                e.average_return.to_bits(),
+                e.steps_to_goal.to_bits(),
+                e.terminated.to_bits(),
+                e.mean_duration.to_bits(),
+            ];
+            v.extend(e.option_usage.iter().map(|u| u.to_bits()));
+            v
+        };
+        for threads in [2, 3] {
+            let (many, kept_many) = run(threads);
+            assert_eq!(bits(&one), bits(&many), "{threads} threads");
+            assert_eq!(kept_one, kept_many, "{threads} threads: kept rollouts");
+        }
+    }
+}
