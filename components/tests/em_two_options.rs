@@ -173,6 +173,18 @@ fn fit_spec_with_gain_tolerance(
     OptionModel::parse_spec(&spec.to_string(), "fit spec").unwrap()
 }
 
+/// The fit model of `spec`, initialised on `data` (k-means), and the data prepared for it.
+fn initialized(
+    spec: &optinf_framework::ModelSpec,
+    registry: &Registry,
+    data: &Dataset,
+) -> (OptionModel, PreparedData) {
+    let mut model = OptionModel::for_data(spec, registry, data).unwrap();
+    initialize(&mut model, Some(data), &spec.init, spec.seed).unwrap();
+    let prepared = PreparedData::new(&model, data).unwrap();
+    (model, prepared)
+}
+
 /// Both fitted sub-policies against the true ones, up to permutation. Tolerances: five standard
 /// errors of a least-squares fit to the steps each option really generated (the latent path),
 /// SE(w_k) = σ √[(Φ_oᵀΦ_o)⁻¹]_kk with Φ_o = [1, s] on those steps, and SE(σ²) = σ² √(2/N_o)
@@ -289,9 +301,7 @@ fn the_m_step_gives_the_same_bits_on_any_number_of_threads() {
             .build()
             .unwrap();
         pool.install(|| {
-            let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
-            initialize(&mut model, Some(&data), &spec.init, spec.seed).unwrap();
-            let prepared = PreparedData::new(&model, &data).unwrap();
+            let (mut model, prepared) = initialized(&spec, &registry, &data);
             let mut reports = Vec::new();
             for _ in 0..5 {
                 let e = e_step(&model, &prepared).unwrap();
@@ -331,9 +341,7 @@ fn with_the_default_l2_em_never_lowers_the_penalised_likelihood() {
     // Q + log-prior, so L − Σ (λ/2)‖θ‖² never decreases, while L alone may dip by the penalty's
     // change once the fit has converged.
     let spec = fit_spec(0.01, 0.0, 100);
-    let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
-    initialize(&mut model, Some(&data), &spec.init, spec.seed).unwrap();
-    let prepared = PreparedData::new(&model, &data).unwrap();
+    let (mut model, prepared) = initialized(&spec, &registry, &data);
     let mut objective = Vec::new();
     for _ in 0..100 {
         let e = e_step(&model, &prepared).unwrap();
@@ -361,9 +369,7 @@ fn em_with_the_gain_rule_never_lowers_the_penalised_likelihood_and_reaches_the_s
     let (_, data, _) = data_and_latent_states(&registry);
     let run = |gain_tolerance: f64| {
         let spec = fit_spec_with_gain_tolerance(0.01, 0.0, 60, gain_tolerance);
-        let mut model = OptionModel::for_data(&spec, &registry, &data).unwrap();
-        initialize(&mut model, Some(&data), &spec.init, spec.seed).unwrap();
-        let prepared = PreparedData::new(&model, &data).unwrap();
+        let (mut model, prepared) = initialized(&spec, &registry, &data);
         let (mut objective, mut steps) = (Vec::new(), 0);
         for _ in 0..60 {
             let e = e_step(&model, &prepared).unwrap();
