@@ -47,6 +47,8 @@ use optinf_framework::error::{Error, Result, SpecError};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+mod hessian;
+
 use crate::vmath::avx2_method;
 use crate::vmath::{exp_clamped, ln_positive};
 
@@ -475,7 +477,7 @@ impl Pass {
     fn evaluate_body(&mut self, theta: &DMatrix<f64>, phi: &DMatrix<f64>) {
         let n = phi.nrows();
         let r = theta.nrows();
-        phi.mul_to(&theta.transpose(), &mut self.z);
+        logits(theta, phi, &mut self.z);
         // m_t = max(0, max_o z_t(o)), kept only where it exceeds the unshifted range: the choice
         // is made per row, so that a row's bits do not depend on the other rows of its batch.
         self.max.fill(0.0);
@@ -535,38 +537,102 @@ impl Pass {
     }
 }
 
+/// Rows of the logits Φ θᵀ computed together (see [`logits`]).
+const LOGIT_BLOCK: usize = 256;
+
+/// The logits z = Φ θᵀ (T × r) into `z`, with the bits of nalgebra's `Φ * θᵀ`: where nalgebra
+/// multiplies by columns (r ≤ 5, or d or T ≤ 5), each logit is (…(φ_0 θ_0 + φ_1 θ_1) + …) + φ_{d−1}
+/// θ_{d−1}, one rounding per product and per sum, which this computes a block of
+/// [`LOGIT_BLOCK`] rows at a time (the block stays in cache while Φ's columns stream past);
+/// elsewhere it calls nalgebra.
+#[inline(always)]
+fn logits(theta: &DMatrix<f64>, phi: &DMatrix<f64>, z: &mut DMatrix<f64>) {
+    let (n, d) = phi.shape();
+    let r = theta.nrows();
+    if n > 5 && r > 5 && d > 5 {
+        phi.mul_to(&theta.transpose(), z);
+        return;
+    }
+    let phi = phi.as_slice();
+    let z = z.as_mut_slice();
+    for start in (0..n).step_by(LOGIT_BLOCK) {
+        let end = (start + LOGIT_BLOCK).min(n);
+        for o in 0..r {
+            let z = &mut z[o * n + start..o * n + end];
+            if d == 0 {
+                z.fill(0.0);
+                continue;
+            }
+            let (th, x) = (theta[(o, 0)], &phi[start..end]);
+            for (z, x) in z.iter_mut().zip(x) {
+                *z = x * th;
+            }
+            for j in 1..d {
+                let (th, x) = (theta[(o, j)], &phi[j * n + start..j * n + end]);
+                for (z, x) in z.iter_mut().zip(x) {
+                    *z += x * th;
+                }
+            }
+        }
+    }
+}
+
 /// The gradient and the negative Hessian at one pass (see [`Derivatives::evaluate`]); its buffers
 /// are reused by every Newton step of a fit.
 struct Derivatives {
-    /// d × T: Φᵀ, copied once per fit so that the product reads it in place.
-    phi_t: DMatrix<f64>,
-    /// T × (r + P·d), P = r(r + 1)/2 pairs o ≤ o': the residuals E = W̃Y − U P (r columns), then
-    /// per pair the columns c_{oo'} ∘ φ_j with c_{oo'} = u π(o) (δ_{oo'} − π(o')).
-    columns: DMatrix<f64>,
+    /// T × r: the residuals E = W̃Y − U P.
+    residuals: DMatrix<f64>,
     /// d × r: Φᵀ E.
     gradient: DMatrix<f64>,
-    /// d × P·d: Φᵀ times the curvature columns.
+    /// d × P·d, P = r(r + 1)/2 pairs o ≤ o': the curvature blocks Φᵀ diag(c_{oo'}) Φ side by side,
+    /// c_{oo'} = u π(o) (δ_{oo'} − π(o')).
     product: DMatrix<f64>,
+    curvature: Curvature,
+}
+
+/// How [`Derivatives`] forms the curvature blocks (both give the same bits where the tiles apply:
+/// `glm/hessian.rs`).
+enum Curvature {
+    /// Tile by tile from Φ by rows and every pair's c (one after the other), without forming
+    /// c ∘ Φ.
+    Tiles { rows: hessian::Rows, c: Vec<f64> },
+    /// As one matrix product Φᵀ [c_{00} ∘ Φ | c_{01} ∘ Φ | …] (d × T by T × P·d): Φᵀ is copied once
+    /// per fit so that the product reads it in place.
+    Gemm {
+        phi_t: DMatrix<f64>,
+        columns: DMatrix<f64>,
+    },
 }
 
 impl Derivatives {
     fn new(phi: &DMatrix<f64>, r: usize) -> Self {
         let (n, d) = phi.shape();
-        let width = r + r * (r + 1) / 2 * d;
+        let width = r * (r + 1) / 2 * d;
+        let curvature = if hessian::applies(n, d) {
+            Curvature::Tiles {
+                rows: hessian::Rows::new(phi.as_slice(), n, d),
+                c: vec![0.0; n * r * (r + 1) / 2],
+            }
+        } else {
+            Curvature::Gemm {
+                phi_t: phi.transpose(),
+                columns: DMatrix::zeros(n, width),
+            }
+        };
         Derivatives {
-            phi_t: phi.transpose(),
-            columns: DMatrix::zeros(n, width),
+            residuals: DMatrix::zeros(n, r),
             gradient: DMatrix::zeros(d, r),
-            product: DMatrix::zeros(d, width - r),
+            product: DMatrix::zeros(d, width),
+            curvature,
         }
     }
 
     avx2_method!(
         /// The gradient g_o = Φᵀ (w̃ y(o) − u π(o)) − λ θ_o (class-major) and the negative
         /// Hessian H_{o,o'} = Φᵀ diag(u π(o) (δ_{oo'} − π(o'))) Φ + λ I δ_{oo'} at `pass`: g from
-        /// Φᵀ E (dot products down Φ's columns), H from one matrix product Φᵀ [C_{00} ∘ Φ |
-        /// C_{01} ∘ Φ | …] (a GEMM of d × T by T × P·d) instead of a sum of T outer products. H is
-        /// filled from the upper triangle of each diagonal block, so it is exactly symmetric.
+        /// Φᵀ E (dot products down Φ's columns), H from the weighted products Φᵀ diag(c_{oo'}) Φ
+        /// ([`Curvature`]) instead of a sum of T outer products. H is filled from the upper
+        /// triangle of each diagonal block, so it is exactly symmetric.
         fn evaluate / evaluate_avx2(
             &mut self,
             data: &FitData<'_>,
@@ -588,8 +654,7 @@ impl Derivatives {
         let n = data.u.len();
         let (wy, p) = (data.wy.as_slice(), pass.probs.as_slice());
         let phi = data.phi.as_slice();
-        let cols = self.columns.as_mut_slice();
-        let (residuals, curvature) = cols.split_at_mut(r * n);
+        let residuals = self.residuals.as_mut_slice();
         for o in 0..r {
             let rows = o * n..(o + 1) * n;
             for ((e, (wy, p)), u) in residuals[rows.clone()]
@@ -600,38 +665,51 @@ impl Derivatives {
                 *e = wy - u * p;
             }
         }
-        let mut block = curvature.chunks_exact_mut(d * n);
-        for o in 0..r {
-            for o2 in o..r {
-                let Some(block) = block.next() else { break };
-                let (po, po2) = (&p[o * n..(o + 1) * n], &p[o2 * n..(o2 + 1) * n]);
-                let delta = if o == o2 { 1.0 } else { 0.0 };
-                let (c, rest) = block.split_at_mut(n);
-                for (((c, u), a), b) in c.iter_mut().zip(&data.u).zip(po).zip(po2) {
-                    *c = u * a * (delta - b);
-                }
-                for (j, col) in rest.chunks_exact_mut(n).enumerate() {
-                    let x = &phi[(j + 1) * n..(j + 2) * n];
-                    for ((s, c), x) in col.iter_mut().zip(c.iter()).zip(x) {
-                        *s = c * x;
+        // c_{oo'} = u π(o) (δ_{oo'} − π(o')) into `c`, one pair (o, o') at a time.
+        let curvature = |c: &mut [f64], o: usize, o2: usize| {
+            let (po, po2) = (&p[o * n..(o + 1) * n], &p[o2 * n..(o2 + 1) * n]);
+            let delta = if o == o2 { 1.0 } else { 0.0 };
+            for (((c, u), a), b) in c.iter_mut().zip(&data.u).zip(po).zip(po2) {
+                *c = u * a * (delta - b);
+            }
+        };
+        match &mut self.curvature {
+            Curvature::Tiles { rows, c } => {
+                let mut upper = Vec::with_capacity(c.len() / n.max(1));
+                let mut blocks = c.chunks_exact_mut(n);
+                for o in 0..r {
+                    for o2 in o..r {
+                        let Some(block) = blocks.next() else { break };
+                        curvature(block, o, o2);
+                        upper.push(o == o2);
                     }
                 }
-                // Column 0 last: it held c until now.
-                for (c, x) in c.iter_mut().zip(&phi[..n]) {
-                    *c *= x;
+                hessian::weighted_grams(rows, c, &upper, self.product.as_mut_slice());
+            }
+            Curvature::Gemm { phi_t, columns } => {
+                let mut block = columns.as_mut_slice().chunks_exact_mut(d * n);
+                for o in 0..r {
+                    for o2 in o..r {
+                        let Some(block) = block.next() else { break };
+                        let (c, rest) = block.split_at_mut(n);
+                        curvature(c, o, o2);
+                        for (j, col) in rest.chunks_exact_mut(n).enumerate() {
+                            let x = &phi[(j + 1) * n..(j + 2) * n];
+                            for ((s, c), x) in col.iter_mut().zip(c.iter()).zip(x) {
+                                *s = c * x;
+                            }
+                        }
+                        // Column 0 last: it held c until now.
+                        for (c, x) in c.iter_mut().zip(&phi[..n]) {
+                            *c *= x;
+                        }
+                    }
                 }
+                self.product.gemm(1.0, phi_t, columns, 0.0);
             }
         }
-        // The gradient's columns by dot products down Φ's columns (`tr_mul`), the Hessian's by
-        // the product with Φᵀ.
-        data.phi
-            .tr_mul_to(&self.columns.columns(0, r), &mut self.gradient);
-        self.product.gemm(
-            1.0,
-            &self.phi_t,
-            &self.columns.columns(r, self.columns.ncols() - r),
-            0.0,
-        );
+        // The gradient's columns by dot products down Φ's columns (`tr_mul`).
+        data.phi.tr_mul_to(&self.residuals, &mut self.gradient);
         let g = DVector::from_fn(r * d, |i, _| {
             let (o, j) = (i / d, i % d);
             self.gradient[(j, o)] - l2 * theta[(o, j)]
@@ -771,6 +849,31 @@ mod tests {
                     (a - b).abs() <= 1e-12 * b.abs().max(1.0),
                     "scale {scale}: {a} vs {b}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn the_blocked_logits_have_the_bits_of_the_library_product() {
+        // Across the block boundary, at nalgebra's small-matrix threshold on every side, and
+        // where nalgebra hands the product to its GEMM (r, d, T > 5).
+        for (n, r, d) in [
+            (300, 1, 11),
+            (600, 2, 10),
+            (257, 3, 6),
+            (6, 6, 6),
+            (40, 6, 7),
+            (9, 7, 3),
+            (5, 2, 1),
+            (7, 2, 0),
+        ] {
+            let theta = DMatrix::from_fn(r, d, |o, j| ((o * 7 + j) as f64 * 0.37).sin());
+            let phi = DMatrix::from_fn(n, d, |t, j| ((t * 3 + j * 11) as f64 * 0.13).cos() * 3.0);
+            let want = &phi * theta.transpose();
+            let mut z = DMatrix::from_element(n, r, f64::NAN);
+            logits(&theta, &phi, &mut z);
+            for (a, b) in z.iter().zip(want.iter()) {
+                assert_eq!(a.to_bits(), b.to_bits(), "n {n}, r {r}, d {d}");
             }
         }
     }
