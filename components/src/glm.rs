@@ -521,17 +521,35 @@ impl Pass {
 
     #[inline(always)]
     fn objective_body(&self, data: &FitData<'_>, theta: &DMatrix<f64>, l2: f64) -> f64 {
-        let r = self.z.ncols();
+        let (n, r) = self.z.shape();
+        let (z, wy) = (self.z.as_slice(), data.wy.as_slice());
+        // Each row's term is computed a block at a time (vector code); the terms are then added
+        // in the order of t. A row without weight adds +0 instead of being skipped, which gives
+        // the same bits: the sum starts at +0 and so is never −0.
+        let mut terms = [0.0; LOGIT_BLOCK];
         let mut j = 0.0;
-        for (t, u) in data.u.iter().enumerate() {
-            if *u == 0.0 {
-                continue;
+        for start in (0..n).step_by(LOGIT_BLOCK) {
+            let end = (start + LOGIT_BLOCK).min(n);
+            let terms = &mut terms[..end - start];
+            for ((term, u), lse) in terms
+                .iter_mut()
+                .zip(&data.u[start..end])
+                .zip(&self.lse[start..end])
+            {
+                *term = -u * lse;
             }
-            let mut row = -u * self.lse[t];
             for o in 0..r {
-                row += data.wy[(t, o)] * self.z[(t, o)];
+                let (wy, z) = (
+                    &wy[o * n + start..o * n + end],
+                    &z[o * n + start..o * n + end],
+                );
+                for ((term, wy), z) in terms.iter_mut().zip(wy).zip(z) {
+                    *term += wy * z;
+                }
             }
-            j += row;
+            for (term, u) in terms.iter().zip(&data.u[start..end]) {
+                j += if *u == 0.0 { 0.0 } else { *term };
+            }
         }
         j - 0.5 * l2 * theta.iter().map(|v| v * v).sum::<f64>()
     }
