@@ -48,6 +48,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 mod hessian;
+mod pool;
 
 use crate::vmath::avx2_method;
 use crate::vmath::{exp_clamped, ln_positive};
@@ -429,11 +430,22 @@ impl<'a> FitData<'a> {
     fn new(phi: &'a DMatrix<f64>, targets: &DMatrix<f64>, weights: &[f64], classes: usize) -> Self {
         let n = phi.nrows();
         let r = classes - 1;
-        let wy = DMatrix::from_fn(n, r, |t, o| weights[t] * targets[(t, o)]);
-        let u = (0..n)
-            .map(|t| weights[t] * (0..classes).map(|o| targets[(t, o)]).sum::<f64>())
-            .collect();
+        let mut wy = pool::matrix(n, r);
+        for o in 0..r {
+            for t in 0..n {
+                wy[(t, o)] = weights[t] * targets[(t, o)];
+            }
+        }
+        let mut u = pool::empty(n);
+        u.extend((0..n).map(|t| weights[t] * (0..classes).map(|o| targets[(t, o)]).sum::<f64>()));
         FitData { phi, wy, u }
+    }
+}
+
+impl Drop for FitData<'_> {
+    fn drop(&mut self) {
+        pool::give_matrix(&mut self.wy);
+        pool::give(std::mem::take(&mut self.u));
     }
 }
 
@@ -460,11 +472,11 @@ struct Pass {
 impl Pass {
     fn new(n: usize, r: usize) -> Self {
         Pass {
-            z: DMatrix::zeros(n, r),
-            probs: DMatrix::zeros(n, r),
-            lse: vec![0.0; n],
-            max: vec![0.0; n],
-            sum: vec![0.0; n],
+            z: pool::matrix(n, r),
+            probs: pool::matrix(n, r),
+            lse: pool::zeros(n),
+            max: pool::zeros(n),
+            sum: pool::zeros(n),
         }
     }
 
@@ -555,6 +567,16 @@ impl Pass {
     }
 }
 
+impl Drop for Pass {
+    fn drop(&mut self) {
+        pool::give_matrix(&mut self.z);
+        pool::give_matrix(&mut self.probs);
+        for v in [&mut self.lse, &mut self.max, &mut self.sum] {
+            pool::give(std::mem::take(v));
+        }
+    }
+}
+
 /// Rows of the logits Φ θᵀ computed together (see [`logits`]).
 const LOGIT_BLOCK: usize = 256;
 
@@ -628,17 +650,17 @@ impl Derivatives {
         let width = r * (r + 1) / 2 * d;
         let curvature = if hessian::applies(n, d) {
             Curvature::Tiles {
-                rows: hessian::Rows::new(phi.as_slice(), n, d),
-                c: vec![0.0; n * r * (r + 1) / 2],
+                rows: hessian::Rows::new(phi.as_slice(), n, d, pool::empty),
+                c: pool::zeros(n * r * (r + 1) / 2),
             }
         } else {
             Curvature::Gemm {
                 phi_t: phi.transpose(),
-                columns: DMatrix::zeros(n, width),
+                columns: pool::matrix(n, width),
             }
         };
         Derivatives {
-            residuals: DMatrix::zeros(n, r),
+            residuals: pool::matrix(n, r),
             gradient: DMatrix::zeros(d, r),
             product: DMatrix::zeros(d, width),
             curvature,
@@ -755,6 +777,19 @@ impl Derivatives {
             h[(i, i)] += l2;
         }
         (g, h)
+    }
+}
+
+impl Drop for Derivatives {
+    fn drop(&mut self) {
+        pool::give_matrix(&mut self.residuals);
+        match &mut self.curvature {
+            Curvature::Tiles { rows, c } => {
+                pool::give(rows.take());
+                pool::give(std::mem::take(c));
+            }
+            Curvature::Gemm { columns, .. } => pool::give_matrix(columns),
+        }
     }
 }
 

@@ -36,14 +36,26 @@ pub(super) struct Rows {
 
 impl Rows {
     /// The row-major, padded copy of the column-major `phi` (`d` columns of `n` samples).
-    pub(super) fn new(phi: &[f64], n: usize, d: usize) -> Self {
+    /// `buffer(len)` gives the empty buffer the rows are written into.
+    pub(super) fn new(
+        phi: &[f64],
+        n: usize,
+        d: usize,
+        buffer: impl FnOnce(usize) -> Vec<f64>,
+    ) -> Self {
         let width = d.div_ceil(4) * 4;
-        let mut data = Vec::with_capacity(n * width);
+        let mut data = buffer(n * width);
         for t in 0..n {
             data.extend((0..d).map(|j| phi[j * n + t]));
             data.extend(std::iter::repeat_n(0.0, width - d));
         }
         Rows { data, width, d, n }
+    }
+
+    /// The rows' storage, leaving no rows.
+    pub(super) fn take(&mut self) -> Vec<f64> {
+        self.n = 0;
+        std::mem::take(&mut self.data)
     }
 }
 
@@ -249,7 +261,7 @@ mod tests {
                 continue;
             }
             let phi = DMatrix::from_fn(n, d, |_, _| 2.0 * uniform());
-            let rows = Rows::new(phi.as_slice(), n, d);
+            let rows = Rows::new(phi.as_slice(), n, d, Vec::with_capacity);
             // Three blocks as a fit with three free classes has them: diagonal, off-diagonal, ….
             let upper = [true, false, true];
             let c: Vec<f64> = (0..3 * n).map(|_| 0.3 * uniform()).collect();
