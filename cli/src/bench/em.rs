@@ -2,8 +2,9 @@
 //!
 //! * `em_iteration/pendulum/{5,50}`: one E-step and one M-step from the k-means initialisation,
 //!   over 5 and 50 demonstrations of 100 steps (the plugin overhead figures time the same
-//!   iteration); `newton_steps` counts the Newton steps of the M-step's fits, which stop by the
-//!   rule made for EM (`gain_tolerance` 1e-3 on the activation and terminations);
+//!   iteration); `newton_steps` counts the Newton steps of the M-step's fits and
+//!   `activation_newton_steps` those of the activation; they stop by the rule made for EM
+//!   (`gain_tolerance` 1e-3 on the activation and terminations);
 //! * `softmax_fit/pendulum/{5,50}`: the activation's fit alone in that first M-step (weighted soft
 //!   targets on the squared-expansion features), the peer of scikit-learn's `LogisticRegression`.
 //!
@@ -103,11 +104,12 @@ pub(super) fn em_iteration(
     let prepared = PreparedData::new(&model, &data)?;
     let em = EmSpec::default();
     let snapshot = model.snapshot();
-    let mut newton_steps = 0;
+    let (mut newton_steps, mut activation_steps) = (0, 0);
     let mut f = measure(name, reps, || {
         model.restore(&snapshot)?;
         let e = e_step(&model, &prepared)?;
         let report = m_step(&mut model, &prepared, &e.posteriors, None, &em)?;
+        activation_steps = report.activation.iterations;
         newton_steps = report.activation.iterations
             + report
                 .terminations
@@ -123,6 +125,8 @@ pub(super) fn em_iteration(
     })?;
     f.work = Some((data.total_steps() as f64, "steps"));
     f.extra.insert("newton_steps".into(), json!(newton_steps));
+    f.extra
+        .insert("activation_newton_steps".into(), json!(activation_steps));
     Ok(f)
 }
 
