@@ -4,12 +4,13 @@
 //!
 //! # Why the bits are the GEMM's
 //! The general path multiplies Φᵀ by the columns c ∘ φ_b with nalgebra, which hands shapes above
-//! its small-matrix threshold to `matrixmultiply`. On a CPU with AVX2 and FMA, that crate's kernel
-//! computes every entry as a chain of fused multiply–adds over the samples, restarted from zero
-//! every [`KC`] samples, and adds each chain to the entry (one rounding). This kernel does the
-//! same per entry, with the same products c_t φ_tb rounded once, so the two give the same bits;
-//! `tests` compares them at many shapes. Elsewhere (another CPU, or a shape that nalgebra
-//! multiplies by its own loop) [`applies`] is false and the caller keeps the general path.
+//! its small-matrix threshold to `matrixmultiply`. On a CPU with AVX2 and FMA (and no AVX-512,
+//! for which the crate has another kernel), that crate's kernel computes every entry as a chain of
+//! fused multiply–adds over the samples, restarted from zero every [`KC`] samples, and adds each
+//! chain to the entry, the first to +0 (one rounding each). This kernel does the same per entry,
+//! with the same products c_t φ_tb rounded once, so the two give the same bits; `tests` compares
+//! them at many shapes. Elsewhere (another CPU, or a shape that nalgebra multiplies by its own
+//! loop) [`applies`] is false and the caller keeps the general path.
 //!
 //! Only the entries a ≤ b of a diagonal block are computed when `upper` is set: the caller fills
 //! those blocks from their upper triangle.
@@ -60,8 +61,10 @@ impl Rows {
 }
 
 /// True when [`weighted_grams`] runs and gives the bits of nalgebra's product for `n` samples
-/// and `d` features: x86_64 with AVX2 and FMA (`matrixmultiply`'s FMA kernel) and d, n above
-/// nalgebra's small-matrix threshold.
+/// and `d` features: x86_64 with AVX2 and FMA but without AVX-512 (so that `matrixmultiply` runs
+/// its AVX2 FMA kernel) and d, n above nalgebra's small-matrix threshold. On an AVX-512 CPU the
+/// crate's AVX-512 kernel keeps a chunk sum of −0 where the AVX2 one gives +0, so the general path
+/// stays there.
 pub(super) fn applies(n: usize, d: usize) -> bool {
     #[cfg(target_arch = "x86_64")]
     {
@@ -69,6 +72,7 @@ pub(super) fn applies(n: usize, d: usize) -> bool {
             && d > SMALL_DIM
             && std::arch::is_x86_feature_detected!("avx2")
             && std::arch::is_x86_feature_detected!("fma")
+            && !std::arch::is_x86_feature_detected!("avx512f")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

@@ -9,11 +9,12 @@ use std::cell::RefCell;
 
 use nalgebra::DMatrix;
 
-/// At most this many spare buffers per thread; a returned buffer beyond it is freed.
-const KEEP: usize = 32;
-/// A returned buffer with room for more values than this (16 MiB) is freed, so that a thread
-/// does not hold on to the memory of one very large fit.
-const KEEP_CAPACITY: usize = 1 << 21;
+/// At most this many spare buffers per thread (a fit holds about 15 at once); a returned buffer
+/// beyond it is freed.
+const KEEP: usize = 24;
+/// A returned buffer with room for more values than this (8 MiB) is freed, so that a thread
+/// holds at most 192 MiB of spares and not the memory of one very large fit.
+const KEEP_CAPACITY: usize = 1 << 20;
 
 thread_local! {
     static SPARE: RefCell<Vec<Vec<f64>>> = const { RefCell::new(Vec::new()) };
@@ -33,7 +34,7 @@ pub(super) fn empty(len: usize) -> Vec<f64> {
     match spare {
         Some(mut v) => {
             v.clear();
-            v.reserve(len);
+            v.reserve_exact(len);
             v
         }
         None => Vec::with_capacity(len),
@@ -57,7 +58,8 @@ pub(super) fn give(v: Vec<f64>) {
     if v.capacity() == 0 || v.capacity() > KEEP_CAPACITY {
         return;
     }
-    SPARE.with(|spare| {
+    // During the thread's exit the pool may already be gone: the buffer is then simply freed.
+    let _ = SPARE.try_with(|spare| {
         let mut spare = spare.borrow_mut();
         if spare.len() < KEEP {
             spare.push(v);

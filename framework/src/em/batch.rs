@@ -39,9 +39,6 @@ pub const BATCH_LANES: usize = 4;
 pub const BATCH_MAX_OPTIONS: usize = 8;
 /// How many steps the preparation (the exponentials) runs ahead of the recursion.
 const LOOKAHEAD: usize = 2;
-/// How many steps ahead of the preparation the tables' rows are prefetched (12 streams, one per
-/// table and lane, which the hardware prefetcher does not follow well on its own).
-const PREFETCH: usize = 8;
 
 /// One value per lane (per trajectory of the batch).
 type Lane4 = [f64; 4];
@@ -275,31 +272,6 @@ impl<'b> Sources<'b> {
         out
     }
 
-    /// Asks the cache for step t's rows of every table and lane (no effect on any value), at
-    /// the steps whose row holds the start of a 64-byte block of the table (one request per
-    /// cache line of a contiguous table).
-    #[inline(always)]
-    #[allow(unsafe_code)]
-    fn prefetch(&self, t: usize) {
-        if (t * self.k) % 8 >= self.k {
-            return;
-        }
-        #[cfg(target_arch = "x86_64")]
-        for table in &self.tables {
-            for (row, len) in table.iter().zip(&self.lens) {
-                if t < *len {
-                    let p = row[t * self.k..].as_ptr().cast::<i8>();
-                    // SAFETY: a prefetch only hints the cache; `p` points into the table.
-                    unsafe {
-                        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p)
-                    };
-                }
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = t;
-    }
-
     /// The four lanes' rows of table `which` (0: log-likelihood, 1: activation, 2:
     /// termination) at step t: the filler for a lane past its trajectory's end, and
     /// terminations 0 at t = 0 (the table's row 0 is never read, as in the per-trajectory
@@ -447,7 +419,6 @@ fn kernel<L: Lanes, const KC: usize>(
     let mut g_v = L::splat(0.0);
     for t in 0..t_max {
         if t + LOOKAHEAD < t_max {
-            sources.prefetch(t + LOOKAHEAD + PREFETCH);
             prepare_step::<L, KC>(&sources, t + LOOKAHEAD, rows, beta, steps);
         }
         let active = active_at(lens_v, t);
