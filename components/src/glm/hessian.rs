@@ -12,8 +12,8 @@
 //! them at many shapes. Elsewhere (another CPU, or a shape that nalgebra multiplies by its own
 //! loop) [`applies`] is false and the caller keeps the general path.
 //!
-//! Only the entries a ≤ b of a diagonal block are computed when `upper` is set: the caller fills
-//! those blocks from their upper triangle.
+//! Only the entries a ≤ b of a diagonal block are written when `upper` is set (its tiles skip most
+//! of the rest): the caller fills those blocks from their upper triangle.
 
 /// The sample chunk of `matrixmultiply`'s f64 kernels (its `D_KC`, 256 unless the crate was built
 /// with `MATMUL_DGEMM_KC` set): every entry's chain of multiply–adds restarts at this boundary.
