@@ -301,6 +301,28 @@ fn impossible_data_gives_the_per_trajectory_error() {
             "K = {k}: {e}"
         );
     }
+    // The same through `posteriors` with several batches per parallel task: the error names the
+    // trajectory's own index, not its place in the sorted order or in its task.
+    let lens: Vec<usize> = (0..40).map(|i| 6 + (i * 7) % 13).collect();
+    let (base, spans) = random_tables(&mut rng, &lens, 3, 0.1, 4.0, 0.0);
+    let r = base.as_ref();
+    let mut ll = r.log_lik.to_vec();
+    ll[(spans[29].0 + 2) * 3..(spans[29].0 + 3) * 3].fill(f64::NEG_INFINITY);
+    let tables = OptionTables::new(
+        base.steps(),
+        3,
+        ll,
+        r.activation.to_vec(),
+        r.termination.to_vec(),
+    )
+    .unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let e = pool.install(|| posteriors(&tables, &spans)).unwrap_err();
+    assert!(e.to_string().contains("trajectory 29"), "{e}");
+
     // Tables and posteriors of different counts, and views of the wrong shape.
     let (tables, spans) = random_tables(&mut rng, &[5, 5], 2, 0.1, 4.0, 0.0);
     let views: Vec<_> = spans.iter().map(|&(s, l)| tables.slice(s, l)).collect();
@@ -321,12 +343,21 @@ fn impossible_data_gives_the_per_trajectory_error() {
 }
 
 /// The E-step over a data set (which takes the batch path for few options and many
-/// trajectories) gives the per-trajectory posteriors, on one thread and on two, in index order.
+/// trajectories) gives the per-trajectory posteriors, on one thread and on two, in index order;
+/// with 300 trajectories a parallel task runs up to 16 batches, each prefetching the next.
 #[test]
 fn posteriors_are_the_per_trajectory_ones_for_any_thread_count() {
     let mut rng = seeded(34, 0);
-    for k in [1, 2, 3, 4, 6] {
-        let lens: Vec<usize> = (0..37).map(|_| rng.random_range(1..120)).collect();
+    for (k, n) in [
+        (1, 37),
+        (2, 37),
+        (3, 37),
+        (4, 37),
+        (6, 37),
+        (2, 300),
+        (3, 300),
+    ] {
+        let lens: Vec<usize> = (0..n).map(|_| rng.random_range(1..120)).collect();
         let (tables, spans) = possible_tables(&mut rng, &lens, k, 0.1, 10.0, 0.05);
         let views: Vec<_> = spans.iter().map(|&(s, l)| tables.slice(s, l)).collect();
         let reference = one_by_one(&views);

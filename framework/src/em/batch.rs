@@ -129,12 +129,12 @@ pub fn lane_kernel(
     if !portable && crate::em::lanes::has_avx2() {
         #[target_feature(enable = "avx2,fma")]
         fn avx2(tables: &[TablesRef<'_>], out: &mut [Posterior], ws: &mut BatchWorkspace) -> bool {
-            lanes_for_k::<crate::em::lanes::Avx2>(tables, out, ws)
+            lanes_for_k::<crate::em::lanes::Avx2>(tables, &[], out, ws)
         }
         // SAFETY: the CPU has AVX2 and FMA (detected above).
         return unsafe { avx2(tables, out, ws) };
     }
-    lanes_for_k::<Portable>(tables, out, ws)
+    lanes_for_k::<Portable>(tables, &[], out, ws)
 }
 
 /// The batches of four, in order.
@@ -154,22 +154,24 @@ fn batches<L: Lanes>(
         return Err((0, InferenceError::Shape { message }));
     }
     let groups = tables.chunks(BATCH_LANES).zip(out.chunks_mut(BATCH_LANES));
-    for (i, (tables, out)) in groups.enumerate() {
-        one_batch::<L>(tables, out, ws, single).map_err(|(j, e)| (i * BATCH_LANES + j, e))?;
+    for (i, (batch, out)) in groups.enumerate() {
+        let next = tables.get((i + 1) * BATCH_LANES..).unwrap_or(&[]);
+        one_batch::<L>(batch, next, out, ws, single).map_err(|(j, e)| (i * BATCH_LANES + j, e))?;
     }
     Ok(())
 }
 
 /// One batch of one to four trajectories: the lane kernel for its K, or each trajectory alone
-/// when the lane kernel cannot run it.
+/// when the lane kernel cannot run it; `next` (the trajectories after it) is prefetched.
 #[inline(always)]
 fn one_batch<L: Lanes>(
     tables: &[TablesRef<'_>],
+    next: &[TablesRef<'_>],
     out: &mut [Posterior],
     ws: &mut BatchWorkspace,
     single: Single,
 ) -> Result<(), BatchError> {
-    if !lanes_for_k::<L>(tables, out, ws) {
+    if !lanes_for_k::<L>(tables, next, out, ws) {
         for (j, (tables, out)) in tables.iter().zip(out.iter_mut()).enumerate() {
             single(*tables, out).map_err(|e| (j, e))?;
         }
@@ -178,10 +180,11 @@ fn one_batch<L: Lanes>(
 }
 
 /// [`kernel`] for the batch's K, if the batch can run it (one K, every table of the right shape,
-/// K ≤ [`BATCH_MAX_OPTIONS`]).
+/// K ≤ [`BATCH_MAX_OPTIONS`]), prefetching the first four trajectories of `next`.
 #[inline(always)]
 fn lanes_for_k<L: Lanes>(
     tables: &[TablesRef<'_>],
+    next: &[TablesRef<'_>],
     out: &mut [Posterior],
     ws: &mut BatchWorkspace,
 ) -> bool {
@@ -190,11 +193,11 @@ fn lanes_for_k<L: Lanes>(
         .iter()
         .all(|t| t.options == k && t.check_shape("posterior").is_ok());
     fits && match k {
-        1 => kernel::<L, 1>(tables, out, ws),
-        2 => kernel::<L, 2>(tables, out, ws),
-        3 => kernel::<L, 3>(tables, out, ws),
-        4 => kernel::<L, 4>(tables, out, ws),
-        5..=BATCH_MAX_OPTIONS => kernel::<L, BATCH_MAX_OPTIONS>(tables, out, ws),
+        1 => kernel::<L, 1>(tables, next, out, ws),
+        2 => kernel::<L, 2>(tables, next, out, ws),
+        3 => kernel::<L, 3>(tables, next, out, ws),
+        4 => kernel::<L, 4>(tables, next, out, ws),
+        5..=BATCH_MAX_OPTIONS => kernel::<L, BATCH_MAX_OPTIONS>(tables, next, out, ws),
         _ => false,
     }
 }
@@ -243,6 +246,76 @@ fn from_mask<L: Lanes>(mask: u32) -> L {
 #[inline(always)]
 fn active_at<L: Lanes>(lens: L, t: usize) -> u32 {
     lens.mask_gt(L::splat(t as f64))
+}
+
+/// The next batch's tables, fetched into the cache while this batch runs: a share of their
+/// cache lines at each step of the forward pass, so that all of them have been asked for by the
+/// batch's last step (`docs/algorithms.md#e-step-batch`). A prefetch is a hint; it changes no value.
+///
+/// Why by hand: a batch starts twelve new streams (three tables for each of four trajectories),
+/// each only T·K·8 bytes long, and the hardware prefetcher has not learned them before they end.
+struct Ahead<'b> {
+    /// The next batch's log-likelihood, activation and termination tables, lane by lane.
+    regions: [&'b [f64]; 3 * BATCH_LANES],
+    /// How many of `regions` are used.
+    used: usize,
+    /// The region and the offset (in f64) of the next line to ask for.
+    region: usize,
+    offset: usize,
+    /// Lines asked for per step: all the next batch's lines over this batch's steps.
+    per_step: usize,
+}
+
+/// f64 per 64-byte cache line.
+const LINE: usize = 8;
+
+impl<'b> Ahead<'b> {
+    /// The lines of `next`'s tables spread over `steps` steps.
+    fn new(next: &[TablesRef<'b>], steps: usize) -> Self {
+        let mut ahead = Ahead {
+            regions: [&[]; 3 * BATCH_LANES],
+            used: 0,
+            region: 0,
+            offset: 0,
+            per_step: 0,
+        };
+        let mut lines = 0;
+        for t in next.iter().take(BATCH_LANES) {
+            for table in [t.log_lik, t.activation, t.termination] {
+                ahead.regions[ahead.used] = table;
+                ahead.used += 1;
+                // A table need not start at a line's start: one line more.
+                lines += table.len().div_ceil(LINE) + 1;
+            }
+        }
+        ahead.per_step = lines.div_ceil(steps.max(1));
+        ahead
+    }
+
+    /// Asks for the next `per_step` lines.
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    fn step(&mut self) {
+        for _ in 0..self.per_step {
+            while self.region < self.used && self.offset >= self.regions[self.region].len() {
+                self.region += 1;
+                self.offset = 0;
+            }
+            let Some(region) = self.regions[..self.used].get(self.region) else {
+                return;
+            };
+            #[cfg(target_arch = "x86_64")]
+            {
+                let p = region[self.offset..].as_ptr().cast::<i8>();
+                // SAFETY: a prefetch only hints the cache (it never faults); `p` points into a
+                // table.
+                unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p) };
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            let _ = region;
+            self.offset += LINE;
+        }
+    }
 }
 
 /// Where the lanes read a step's tables.
@@ -369,10 +442,11 @@ fn prepare_step<L: Lanes, const KC: usize>(
 /// over the longest trajectory's steps, then the backward pass writing γ into each posterior.
 /// Returns false, with the posteriors in no particular state, when a lane's trajectory has a step
 /// that the per-trajectory kernel reports as an error; the caller then runs each trajectory
-/// alone.
+/// alone. The forward pass prefetches `next`'s tables ([`Ahead`]).
 #[inline(always)]
 fn kernel<L: Lanes, const KC: usize>(
     tables: &[TablesRef<'_>],
+    next: &[TablesRef<'_>],
     out: &mut [Posterior],
     ws: &mut BatchWorkspace,
 ) -> bool {
@@ -417,7 +491,13 @@ fn kernel<L: Lanes, const KC: usize>(
     let one = L::splat(1.0);
     let mut s_v = one;
     let mut g_v = L::splat(0.0);
+    // K < 4 only: at K = 4 the prefetch gained nothing on 1000 trajectories and cost 5–10 % in
+    // cache (`docs/algorithms.md#e-step-batch`).
+    let mut ahead = Ahead::new(if KC < 4 { next } else { &[] }, t_max);
     for t in 0..t_max {
+        if KC < 4 {
+            ahead.step();
+        }
         if t + LOOKAHEAD < t_max {
             prepare_step::<L, KC>(&sources, t + LOOKAHEAD, rows, beta, steps);
         }

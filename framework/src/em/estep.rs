@@ -126,7 +126,9 @@ pub fn posteriors_into(
 }
 
 /// The batch path of [`posteriors_into`]: trajectories in order of length (ties in index order),
-/// four per batch, the batches in parallel; the posteriors are moved into that order and back.
+/// four per batch, several batches per task and the tasks in parallel; the posteriors are moved
+/// into that order and back. A task's batches run in one call of [`forward_backward_batch`], which
+/// prefetches each batch's successor; how many share a task changes no bit.
 fn batched_into(
     tables: &OptionTables,
     spans: &[(usize, usize)],
@@ -138,22 +140,35 @@ fn batched_into(
         .iter()
         .map(|&i| std::mem::take(&mut posteriors[i]))
         .collect();
+    let task = BATCH_LANES * batches_per_task(spans.len(), rayon::current_num_threads());
     let result = sorted
-        .par_chunks_mut(BATCH_LANES)
-        .zip(order.par_chunks(BATCH_LANES))
-        .try_for_each_init(BatchWorkspace::default, |ws, (out, batch)| -> Result<()> {
-            let mut views = [tables.slice(0, 0); BATCH_LANES];
-            for (view, &i) in views.iter_mut().zip(batch) {
-                *view = tables.slice(spans[i].0, spans[i].1);
-            }
-            forward_backward_batch(&views[..batch.len()], out, ws)
-                .map_err(|(j, e)| e.in_trajectory(batch[j]).into())
-        });
+        .par_chunks_mut(task)
+        .zip(order.par_chunks(task))
+        .try_for_each_init(
+            || (BatchWorkspace::default(), Vec::new()),
+            |(ws, views), (out, batch)| -> Result<()> {
+                views.clear();
+                views.extend(batch.iter().map(|&i| tables.slice(spans[i].0, spans[i].1)));
+                forward_backward_batch(views, out, ws)
+                    .map_err(|(j, e)| e.in_trajectory(batch[j]).into())
+            },
+        );
     for (post, &i) in sorted.into_iter().zip(&order) {
         posteriors[i] = post;
     }
     result
 }
+
+/// Batches of four per parallel task for `trajectories` trajectories on `threads` threads: about
+/// four tasks per thread, so that the threads stay balanced, and at most
+/// [`BATCH_MAX_PER_TASK`] batches per task.
+fn batches_per_task(trajectories: usize, threads: usize) -> usize {
+    let batches = trajectories.div_ceil(BATCH_LANES);
+    (batches / (4 * threads.max(1))).clamp(1, BATCH_MAX_PER_TASK)
+}
+
+/// The most batches of four that one parallel task of the batch path runs.
+const BATCH_MAX_PER_TASK: usize = 16;
 
 /// The per-trajectory path of [`posteriors_into`], one task per trajectory.
 fn one_by_one_into(
