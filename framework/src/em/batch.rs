@@ -588,13 +588,18 @@ fn kernel<L: Lanes, const KC: usize>(
     let mut r_next = zero;
     let mut stay = [zero; KC];
     let mut switch = [zero; KC];
+    // Each lane's γ and per-step factors (empty for a padding lane, which is never active).
+    let mut gammas: [&mut [f64]; BATCH_LANES] = Default::default();
+    let mut scales: [&mut [[f64; 2]]; BATCH_LANES] = Default::default();
+    for ((post, gamma), scale) in out.iter_mut().zip(&mut gammas).zip(&mut scales) {
+        (*gamma, *scale) = post.parts_mut();
+    }
     for t in (0..t_max).rev() {
         let [_, _, s_lanes, r_lanes] = steps[t];
         let (s, r) = (L::load(&s_lanes), L::load(&r_lanes));
         let row = &rows[(t + 1) * 2 * k..(t + 2) * 2 * k];
         let active = active_at(lens_v, t);
         let starting = active & !active_at(lens_v, t + 1);
-        let starts = from_mask::<L>(starting);
         let later = t + 1 < t_max;
         let beta_next = if later {
             &beta[(t + 1) * k..(t + 2) * k]
@@ -611,7 +616,7 @@ fn kernel<L: Lanes, const KC: usize>(
                 zero
             };
             if starting != 0 {
-                b = b_last.where_positive_or(starts, b);
+                b = b_last.where_positive_or(from_mask::<L>(starting), b);
             }
             ps_next[o] = ps;
             b_next[o] = b;
@@ -619,9 +624,9 @@ fn kernel<L: Lanes, const KC: usize>(
         }
         total = sum4(acc);
         r_next = r;
-        for (j, post) in out.iter_mut().enumerate() {
+        for (j, scales) in scales.iter_mut().enumerate() {
             if active >> j & 1 == 1 {
-                post.parts_mut().1[t] = [s_lanes[j], r_lanes[j]];
+                scales[t] = [s_lanes[j], r_lanes[j]];
             }
         }
         for o0 in (0..k).step_by(4) {
@@ -630,9 +635,9 @@ fn kernel<L: Lanes, const KC: usize>(
                 (gs[i], gw[i]) = (stay[o0 + i], switch[o0 + i]);
             }
             let (gs, gw) = (L::transpose(gs), L::transpose(gw));
-            for (j, post) in out.iter_mut().enumerate() {
+            for (j, gamma) in gammas.iter_mut().enumerate() {
                 if active >> j & 1 == 1 {
-                    let row = &mut post.parts_mut().0[t * 2 * k..(t + 1) * 2 * k];
+                    let row = &mut gamma[t * 2 * k..(t + 1) * 2 * k];
                     gs[j].store_partial(&mut row[o0..k]);
                     gw[j].store_partial(&mut row[k + o0..]);
                 }
