@@ -17,6 +17,10 @@
 //! kernel's. The
 //! options that pad a partial lane group there add exact zeros, so they are simply left out here.
 //!
+//! **Prefetch.** For K < 4, while a batch runs its forward pass it asks the cache for the next
+//! batch's tables, a share of their lines per step: a batch's twelve table streams are too short
+//! for the hardware prefetcher to learn.
+//!
 //! **Unequal lengths.** The lanes run in lock step to the longest trajectory of the batch; a lane
 //! whose trajectory has ended reads a harmless made-up step (log-likelihood 0, activation 1,
 //! termination 0), whose results are never used, and its backward pass starts at its own last
@@ -71,7 +75,9 @@ pub type BatchError = (usize, InferenceError);
 ///
 /// Each posterior is bit-identical to what [`forward_backward_into`] gives for that trajectory
 /// alone (γ and log p(τ)), whichever trajectories share its batch. Trajectories of similar lengths
-/// should be neighbours: a batch runs for as many steps as its longest trajectory.
+/// should be neighbours: a batch runs for as many steps as its longest trajectory. For K < 4 each
+/// batch prefetches the next one's tables, so one call on many trajectories runs faster than one
+/// call per batch when the tables do not fit in cache.
 ///
 /// # Errors
 /// The first trajectory (in the order of `tables`) without a posterior, with the error that
