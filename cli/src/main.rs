@@ -1,5 +1,6 @@
 //! `optinf`: the command-line program. See `optinf --help` and the README.
 
+mod allocator;
 mod bench;
 mod cli;
 
@@ -40,6 +41,7 @@ fn usage_error(e: &clap::Error) -> String {
 }
 
 fn main() -> ExitCode {
+    allocator::keep_freed_memory();
     let args = match cli::Cli::try_parse() {
         Ok(args) => args,
         Err(e) => match e.kind() {
