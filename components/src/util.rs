@@ -66,13 +66,23 @@ pub fn check_state_indices(place: &str, phi: &DMatrix<f64>, n: usize) -> Result<
         return Err(Error::input(place, "empty batch: give at least one row"));
     }
     // One branch-free pass over the column (the E-step checks the batch for every tabular
-    // component): for v in [0, n), `v as usize` truncates, so it is v exactly when v is an
-    // integer; NaN fails `v >= 0.0` and +∞ fails `v < n`. Only on failure is the offending row
-    // searched for, with the same test in its plain form.
+    // component): NaN fails `v >= 0.0` and +∞ fails `v < n`. For v in [0, 2^52), v + 2^52 lies
+    // where f64 are 1 apart, so the sum rounds v to an integer and subtracting 2^52 again gives v
+    // exactly when v is an integer: three vector operations per entry, where `v as usize` is a
+    // scalar conversion with range fix-ups. (n above 2^52 states takes the conversion.) Only on
+    // failure is the offending row searched for, with the same test in its plain form.
+    const TWO_52: f64 = 4_503_599_627_370_496.0;
     let bound = n as f64;
-    let ok = phi.as_slice().iter().fold(true, |ok, &v| {
-        ok & (v >= 0.0 && v < bound && (v as usize) as f64 == v)
-    });
+    let column = phi.as_slice();
+    let ok = if bound <= TWO_52 {
+        column.iter().fold(true, |ok, &v| {
+            ok & (v >= 0.0) & (v < bound) & ((v + TWO_52) - TWO_52 == v)
+        })
+    } else {
+        column.iter().fold(true, |ok, &v| {
+            ok & (v >= 0.0 && v < bound && (v as usize) as f64 == v)
+        })
+    };
     if ok {
         return Ok(());
     }
@@ -291,4 +301,46 @@ pub fn check_row(place: &str, row: &[f64], width: usize) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::check_state_indices;
+    use nalgebra::DMatrix;
+
+    fn column(values: &[f64]) -> DMatrix<f64> {
+        DMatrix::from_column_slice(values.len(), 1, values)
+    }
+
+    /// Integers in 0..n (−0 is state 0) pass; every other value fails, and the error names the
+    /// first bad row. n above 2^52 takes the conversion path, with the same answers.
+    #[test]
+    fn state_indices_are_integers_below_n() {
+        for n in [7usize, 1 << 53] {
+            let bound = n as f64;
+            let good = [0.0, -0.0, 1.0, 6.0, 3.0];
+            assert!(
+                check_state_indices("t", &column(&good), n).is_ok(),
+                "n = {n}"
+            );
+            for bad in [
+                -1.0,
+                0.5,
+                1e-300,
+                6.5,
+                1.0 + f64::EPSILON,
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                bound,
+                bound + 1.0e3,
+            ] {
+                let err = check_state_indices("t", &column(&[2.0, bad, 0.5]), n).unwrap_err();
+                assert!(err.to_string().contains("row 1"), "n = {n}, {bad}: {err}");
+            }
+        }
+        let big = 4_503_599_627_370_497.0; // 2^52 + 1, an integer
+        assert!(check_state_indices("t", &column(&[big]), 1 << 53).is_ok());
+    }
 }
