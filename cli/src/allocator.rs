@@ -3,8 +3,10 @@
 //!
 //! glibc's malloc starts a process with a trim threshold of 128 KiB: whenever the free memory at
 //! the top of a heap exceeds it, it is handed back to the system, and the next allocation of that
-//! size faults in fresh zeroed pages again. Its own heuristics raise the thresholds as large
-//! blocks are freed, but only for the blocks it serves by `mmap`. An RL run allocates and frees
+//! size faults in fresh zeroed pages again. Its heuristics raise the thresholds only when a block
+//! it served by `mmap` is freed, and only to that block's size (the trim threshold to twice that),
+//! so the free space at the top of a heap, made of many such blocks, still goes back to the
+//! system. An RL run allocates and frees
 //! the same per-iteration buffers (the E-step's tables and posteriors, the rollouts, the M-step's
 //! weights) hundreds of times: on `experiments/grid-worlds.json` the page faults, page clearing and
 //! `madvise` calls were about a tenth of the run (`README.md`, Performance, tenth session).
