@@ -265,6 +265,15 @@ fn rescued_steps_are_bit_identical() {
     }
 }
 
+/// `base` with every option impossible (log-likelihood −∞) at row `row` of the stacked tables.
+fn impossible_step(base: &OptionTables, row: usize) -> OptionTables {
+    let (r, k) = (base.as_ref(), base.options());
+    let mut ll = r.log_lik.to_vec();
+    ll[row * k..(row + 1) * k].fill(f64::NEG_INFINITY);
+    let (activation, termination) = (r.activation.to_vec(), r.termination.to_vec());
+    OptionTables::new(base.steps(), k, ll, activation, termination).unwrap()
+}
+
 /// A trajectory with an impossible step in a batch: the same error as the per-trajectory kernel
 /// gives, at the right index; the others of the batch are unaffected in a later, clean run.
 #[test]
@@ -274,19 +283,7 @@ fn impossible_data_gives_the_per_trajectory_error() {
     for (bad, k) in [(0, 2), (2, 3), (5, 4), (3, 1)] {
         let lens = [10, 12, 10, 8, 10, 11];
         let (base, spans) = random_tables(&mut rng, &lens, k, 0.1, 4.0, 0.0);
-        let mut ll = base.as_ref().log_lik.to_vec();
-        // Step 4 of trajectory `bad`: every option impossible.
-        let (start, _) = spans[bad];
-        ll[(start + 4) * k..(start + 5) * k].fill(f64::NEG_INFINITY);
-        let r = base.as_ref();
-        let tables = OptionTables::new(
-            base.steps(),
-            k,
-            ll,
-            r.activation.to_vec(),
-            r.termination.to_vec(),
-        )
-        .unwrap();
+        let tables = impossible_step(&base, spans[bad].0 + 4);
         let views: Vec<_> = spans.iter().map(|&(s, l)| tables.slice(s, l)).collect();
         let mut alone = Posterior::default();
         let expected = forward_backward_into(views[bad], &mut alone).unwrap_err();
@@ -305,17 +302,7 @@ fn impossible_data_gives_the_per_trajectory_error() {
     // trajectory's own index, not its place in the sorted order or in its task.
     let lens: Vec<usize> = (0..40).map(|i| 6 + (i * 7) % 13).collect();
     let (base, spans) = random_tables(&mut rng, &lens, 3, 0.1, 4.0, 0.0);
-    let r = base.as_ref();
-    let mut ll = r.log_lik.to_vec();
-    ll[(spans[29].0 + 2) * 3..(spans[29].0 + 3) * 3].fill(f64::NEG_INFINITY);
-    let tables = OptionTables::new(
-        base.steps(),
-        3,
-        ll,
-        r.activation.to_vec(),
-        r.termination.to_vec(),
-    )
-    .unwrap();
+    let tables = impossible_step(&base, spans[29].0 + 2);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()
