@@ -9,9 +9,10 @@ Writes DIR/optinf.jsonl, DIR/peers/*.log and DIR/table.md (default DIR: target/b
 PEERS is the folder of the peer benchmark scripts (run_peers.sh); they are not part of this
 repository, and the default is a folder shared/bench beside it.
 The peers' virtual environment is made by the peer script on first use (mushroom-rl, hmmlearn).
-The peers in scripts/peers/ (a numpy reference EM iteration, scikit-learn's LogisticRegression) run
-with --peers-python (numpy, scipy and scikit-learn installed) on the data that the pendulum figures
-export (OPTINF_BENCH_EXPORT), so both sides compute the same numbers.
+The peers in scripts/peers/ (a numpy reference EM iteration, scikit-learn's LogisticRegression,
+hmmlearn 0.3.3 on the batched E-step's option models) run with --peers-python (numpy, scipy,
+scikit-learn and hmmlearn installed) on the data that the pendulum and estep_batch figures export
+(OPTINF_BENCH_EXPORT), so both sides compute the same numbers.
 """
 import argparse
 import datetime
@@ -51,7 +52,20 @@ PAIRS = [
      "weighted softmax (activation) fit, 5000 samples, vs scikit-learn lbfgs", "time", 20),
     ("softmax_fit/pendulum/50", r"sklearn LogisticRegression .* tol=1e-10 pendulum activation episodes=50$",
      "weighted softmax fit, 5000 samples, vs scikit-learn lbfgs at tol 1e-10", "time", None),
+] + [
+    pair
+    for k in (2, 3, 4, 8)
+    for pair in (
+        (f"estep_batch/K{k}/N1000xT100", rf"hmmlearn score_samples\(X, lengths\) .* impl=scaling K={k} ",
+         f"batched E-step, {k} options = {2 * k}-state HMM, 1000 x 100 steps, vs hmmlearn (scaling)", "time",
+         30 if k <= 4 else None),
+        (f"estep_batch/K{k}/N1000xT100", rf"hmmlearn score_samples\(X, lengths\) .* impl=log K={k} ",
+         f"the same, {k} options, vs hmmlearn's default (log) implementation", "time", None),
+    )
 ]
+
+# The scripts of scripts/peers/ and the arguments after the data folder.
+OWN_PEERS = (("em_numpy.py", []), ("softmax_sklearn.py", []), ("estep_batch_hmmlearn.py", ["3"]))
 
 
 def run_optinf(out, quick):
@@ -66,14 +80,15 @@ def run_optinf(out, quick):
 
 
 def run_own_peers(out, python):
-    """The peers in scripts/peers/ (numpy EM reference, scikit-learn), on the exported data, with
-    BLAS on one thread; their logs go to DIR/peers/own/."""
+    """The peers in scripts/peers/ (numpy EM reference, scikit-learn, hmmlearn on the batched
+    E-step's data), on the exported data, with BLAS on one thread; their logs go to
+    DIR/peers/own/."""
     logs = os.path.join(out, "peers", "own")
     os.makedirs(logs, exist_ok=True)
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    for script in ("em_numpy.py", "softmax_sklearn.py"):
+    for script, args in OWN_PEERS:
         with open(os.path.join(logs, script.replace(".py", ".log")), "w") as f:
-            subprocess.run([python, os.path.join(ROOT, "scripts", "peers", script), os.path.join(out, "export")],
+            subprocess.run([python, os.path.join(ROOT, "scripts", "peers", script), os.path.join(out, "export")] + args,
                            check=True, stdout=f, env=env)
 
 
