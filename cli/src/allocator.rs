@@ -9,7 +9,7 @@
 //! system. An RL run allocates and frees
 //! the same per-iteration buffers (the E-step's tables and posteriors, the rollouts, the M-step's
 //! weights) hundreds of times: on `experiments/grid-worlds.json` the page faults, page clearing and
-//! `madvise` calls were about a tenth of the run (`README.md`, Performance, tenth session).
+//! `madvise` calls were about a tenth of the run (`docs/performance.md`, tenth session).
 //!
 //! So the program starts glibc where its heuristics end for a long-running process: blocks of up
 //! to 32 MiB come from the heap (glibc's own ceiling for its dynamic mmap threshold on 64-bit
