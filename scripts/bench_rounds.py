@@ -16,10 +16,12 @@ Each round runs, in this order:
 The binary of 06b8b21 (before the M-step work) names its EM figure `em_iteration/pendulum`, its
 5-demonstration figure; it has no 50-demonstration figure and no batched E-step.
 
-Writes DIR/rounds.jsonl (every figure of every round) and DIR/table.md (default DIR:
-target/bench-rounds), and prints the table.
+Writes DIR/rounds.jsonl (every figure of every round) and DIR/table.md, and prints the table.
+DIR is new for each run (default: target/bench-rounds/<date-time>); a folder that already holds a
+run is refused, not overwritten.
 """
 import argparse
+import datetime
 import json
 import os
 import re
@@ -30,20 +32,27 @@ import sys
 import bench_vs_peers as peers
 
 ROOT = peers.ROOT
-BLAS_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+class RunFailed(Exception):
+    """A benchmark or peer command that could not run or exited with an error."""
+
+
+def run(cmd, env):
+    """The standard output of `cmd`; RunFailed names the command and its error output."""
+    try:
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=dict(os.environ, **env))
+    except OSError as e:
+        raise RunFailed(f"cannot run {cmd[0]}: {e}") from e
+    if done.returncode != 0:
+        tail = "\n".join(done.stderr.strip().splitlines()[-5:])
+        raise RunFailed(f"`{' '.join(cmd)}` exited with status {done.returncode}:\n{tail}")
+    return done.stdout
 
 
 def bench(exe, args, env=None):
     """The `JSON {...}` figures of one `optinf bench` call, by name."""
-    run = subprocess.run([exe, "bench", "--json"] + args, cwd=ROOT, check=True, capture_output=True, text=True,
-                         env=dict(os.environ, **(env or {})))
-    figs = {}
-    for line in run.stdout.splitlines():
-        line = line.strip().removeprefix("JSON ")
-        if line.startswith("{"):
-            v = json.loads(line)
-            figs[v["name"]] = v
-    return figs
+    return peers.optinf_figures(run([exe, "bench", "--json"] + args, env or {}).splitlines())
 
 
 def own_peers(python, export, logs):
@@ -51,11 +60,10 @@ def own_peers(python, export, logs):
     os.makedirs(logs, exist_ok=True)
     figs = []
     for script, args in peers.OWN_PEERS:
-        run = subprocess.run([python, os.path.join(ROOT, "scripts", "peers", script), export] + args, check=True,
-                             capture_output=True, text=True, env=dict(os.environ, **BLAS_ONE_THREAD))
+        out = run([python, os.path.join(ROOT, "scripts", "peers", script), export] + args, peers.BLAS_ONE_THREAD)
         with open(os.path.join(logs, script.replace(".py", ".log")), "w") as f:
-            f.write(run.stdout)
-        figs += [json.loads(line[5:]) for line in run.stdout.splitlines() if line.startswith("JSON ")]
+            f.write(out)
+        figs += [json.loads(line[5:]) for line in out.splitlines() if line.startswith("JSON ")]
     return figs
 
 
@@ -138,13 +146,23 @@ def main():
     ap.add_argument("new")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--peers-python", default=os.environ.get("PEERS_PY", sys.executable))
-    ap.add_argument("--out", default=os.path.join(ROOT, "target", "bench-rounds"))
+    ap.add_argument("--out", help="a new folder for the results (default: target/bench-rounds/<date-time>)")
     a = ap.parse_args()
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    a.out = a.out or os.path.join(ROOT, "target", "bench-rounds", stamp)
+    if os.path.exists(os.path.join(a.out, "rounds.jsonl")):
+        sys.exit(f"bench_rounds: {a.out} already holds a run (rounds.jsonl); give a new folder with --out")
+    for exe in (a.old, a.new):
+        if not os.access(exe, os.X_OK):
+            sys.exit(f"bench_rounds: {exe} is not an executable; give the paths of two optinf binaries")
     os.makedirs(a.out, exist_ok=True)
     rounds = []
     with open(os.path.join(a.out, "rounds.jsonl"), "w") as f:
         for r in range(a.rounds):
-            rounds.append(one_round(a, r))
+            try:
+                rounds.append(one_round(a, r))
+            except RunFailed as e:
+                sys.exit(f"bench_rounds: round {r + 1}: {e}\n(the finished rounds are in {a.out}/rounds.jsonl)")
             f.write(json.dumps(rounds[-1]) + "\n")
             f.flush()
             print(f"round {r + 1} of {a.rounds} done", file=sys.stderr)

@@ -67,6 +67,20 @@ PAIRS = [
 # The scripts of scripts/peers/ and the arguments after the data folder.
 OWN_PEERS = (("em_numpy.py", []), ("softmax_sklearn.py", []), ("estep_batch_hmmlearn.py", ["3"]))
 
+# The peers run their BLAS on one thread, as optinf's figures run on one.
+BLAS_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def optinf_figures(lines):
+    """optinf's `JSON {...}` figures among `lines` (of `optinf bench --json`), by name."""
+    figs = {}
+    for line in lines:
+        line = line.strip().removeprefix("JSON ")
+        if line.startswith("{"):
+            v = json.loads(line)
+            figs[v["name"]] = v
+    return figs
+
 
 def run_optinf(out, quick):
     target = os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target"))
@@ -85,7 +99,7 @@ def run_own_peers(out, python):
     DIR/peers/own/."""
     logs = os.path.join(out, "peers", "own")
     os.makedirs(logs, exist_ok=True)
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    env = dict(os.environ, **BLAS_ONE_THREAD)
     for script, args in OWN_PEERS:
         with open(os.path.join(logs, script.replace(".py", ".log")), "w") as f:
             subprocess.run([python, os.path.join(ROOT, "scripts", "peers", script), os.path.join(out, "export")] + args,
@@ -98,14 +112,8 @@ def run_peers(out, peers_dir):
 
 
 def load_optinf(out):
-    figs = {}
     with open(os.path.join(out, "optinf.jsonl")) as f:
-        for line in f:
-            line = line.strip().removeprefix("JSON ")
-            if line.startswith("{"):
-                v = json.loads(line)
-                figs[v["name"]] = v
-    return figs
+        return optinf_figures(f)
 
 
 def load_peers(out):
